@@ -45,6 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from tree_es.compiled import TreeLayout
+from tree_es.config import TrainConfig
 from tree_es.fitness import Evaluator, GymRunner, episode_seeds
 from tree_es.policy import make_env
 from tree_es.records import load_model
@@ -248,14 +249,42 @@ def bench_workers(env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: 
 
 
 # ---- 3. backends -----------------------------------------------------------------------------------
-def bench_envpool(env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: int) -> tuple[float | None, str]:
-    """Section 3 for one env; None when envpool is not installed."""
+def _envpool_actions(runner: Any, layout: Any, W: np.ndarray, seeds: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (live env ids, actions) of every lockstep step of one envpool evaluation."""
+    from tree_es import envpool_backend
+
+    log: list[tuple[np.ndarray, np.ndarray]] = []
+
+    class Recording(envpool_backend.Lockstep):
+        def actions(self, obs: np.ndarray) -> Any:
+            acts = super().actions(obs)
+            log.append((self.live.astype(np.int32), np.array(acts)))  # env k runs row k
+            return acts
+
+    plain, envpool_backend.Lockstep = envpool_backend.Lockstep, Recording
+    try:
+        runner.run(layout, W, seeds)
+    finally:
+        envpool_backend.Lockstep = plain
+    return log
+
+
+def bench_envpool(
+    env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: int
+) -> tuple[float | None, float | None, str]:
+    """Section 3 for one env; None when envpool is not installed.
+
+    Also times envpool stepping the same episodes with no policy at all (its recorded actions
+    replayed into a fresh pool with the same seeds): gymnasium's time over that is the
+    speedup a free policy would give, the ceiling of the generation speedup.
+    """
     try:
         import envpool  # noqa: F401
     except ImportError:
-        return None, "envpool is not installed (pip install -e '.[fast]'): skipped"
+        return None, None, "envpool is not installed (pip install -e '.[fast]'): skipped"
     layout, W = population(env_id, {}, 3, P, seed)
     seeds = episode_seeds(seed, "train", 3, E)
+    row_w, row_s = np.repeat(W, E, axis=0), np.tile(seeds, P)  # Evaluator's rows
     with Evaluator(env_id, {}, nsteps, backend="gymnasium") as g, Evaluator(env_id, {}, nsteps, backend="envpool") as e:
         steps: dict[str, list[int]] = {"g": [], "e": []}
 
@@ -265,13 +294,24 @@ def bench_envpool(env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: 
         run(g, "g")
         run(e, "e")
         t_g, t_e, ratio = median_pair(lambda: run(g, "g"), lambda: run(e, "e"), repeats)
+        runner = e.runner
+        log = _envpool_actions(runner, layout, row_w, row_s)
+
+        def replay() -> None:
+            pool = runner.make_pool(row_s)
+            pool.reset()
+            for ids, acts in log:
+                pool.step(acts, env_id=ids)
+
+        _, t_free, ceiling = median_pair(lambda: run(g, "g"), replay, repeats)
     sg, se = steps["g"][-1], steps["e"][-1]
     line = (
         f"{env_id:<18s} {P}x{E} rows | gymnasium {t_g:6.2f} s ({sg / t_g:7.0f} steps/s, {sg} steps) | "
         f"envpool {t_e:6.2f} s ({se / t_e:7.0f} steps/s, {se} steps) | generation speedup {ratio:.2f}, "
-        f"throughput speedup {(se / t_e) / (sg / t_g):.2f}"
+        f"throughput speedup {(se / t_e) / (sg / t_g):.2f} | envpool with no policy {t_free:6.2f} s: "
+        f"ceiling {ceiling:.2f}"
     )
-    return ratio, line
+    return ratio, ceiling, line
 
 
 # ---- 4. CMA-ES's own time ---------------------------------------------------------------------------
@@ -359,7 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--envpool-envs", default="LunarLander-v3,BipedalWalker-v3", help="envs of the envpool section (the target is on LunarLander-v3)")
     p.add_argument("--max-nodes", type=int, default=31, help="largest tree of the thesis config (CMA-ES section)")
     p.add_argument("--cma-generations", type=int, default=45, help="ask/tell generations timed (several covariance decompositions)")
-    p.add_argument("--cma-episodes", type=int, default=5, help="episodes per individual in the CMA-ES section (thesis: 5)")
+    p.add_argument("--cma-episodes", type=int, default=TrainConfig().episodes,
+                   help="episodes per individual in the CMA-ES section (default: TrainConfig's, which the thesis config uses)")
     p.add_argument("--skip", default="", help="comma-separated sections to skip: policy, workers, envpool, cma")
     p.add_argument("--seed", type=int, default=0, help="seed of the populations and episode seeds")
     p.add_argument("--cma-child", default="", help=argparse.SUPPRESS)
@@ -407,11 +448,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "envpool" not in skip:
         print("\n## 3. gymnasium vs envpool (1 process each; envpool with one thread per core)")
         for env_id in [e for e in args.envpool_envs.split(",") if e]:
-            ratio, line = bench_envpool(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
+            ratio, ceiling, line = bench_envpool(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
             print(line, flush=True)
             if env_id == "LunarLander-v3" or ratio is None:
-                figures.append(Figure(f"envpool: generation speedup, {env_id}", ratio, TARGETS["envpool"],
-                                      note="" if ratio is not None else "envpool not installed"))
+                note = "envpool not installed" if ratio is None else f"with no policy at all: {ceiling:.2f}"
+                figures.append(Figure(f"envpool: generation speedup, {env_id}", ratio, TARGETS["envpool"], note=note))
             if ratio is None:
                 break
     if "cma" not in skip:

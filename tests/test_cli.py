@@ -21,6 +21,10 @@ def test_help_explains_every_option() -> None:
     for flag in ("--env", "--env-kwargs", "--leaf", "--seed", "--out", "--patience", "--max-env-steps", "--workers",
                  "--popsize", "--sigma0", "--episodes", "--init-depth", "--growth", "--model", "--backend"):
         assert flag in out
+    flat = " ".join(out.split())
+    assert "(default: None)" not in flat
+    assert "(default: 1) (default:" not in flat  # each default shown once
+    assert "--init-depth INIT_DEPTH Depth of the complete tree" in flat and "(default: 1)" in flat
 
 
 @pytest.mark.parametrize(

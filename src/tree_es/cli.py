@@ -50,6 +50,16 @@ def _hidden(text: str) -> tuple[int, ...]:
     return sizes
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default once: the help text's own, else argparse's if it is not None."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "(default:" in text or action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        return super()._get_help_string(action)
+
+
 def _add_train_options(p: argparse.ArgumentParser) -> None:
     docs = field_docs()
     defaults = TrainConfig()
@@ -84,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
         "train", help="train one run and write its folder",
         description="Train one run: CMA-ES over the model's weights, the tree grown on stagnation. "
         "Writes log.csv, tree.json, eval.csv and run.json into --out.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_DefaultsFormatter,
     )
     t.add_argument("--out", type=Path, required=True, help="run folder to write")
     t.add_argument("--config", type=Path, default=None, help="JSON file of config fields; options given on the command line override it")

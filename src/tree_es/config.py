@@ -86,7 +86,9 @@ class TrainConfig:
     init_scale: float = _doc(
         "Initial weights are drawn uniformly from [-init_scale, init_scale].", default=0.1
     )
-    episodes: int = _doc("Training episodes per fitness evaluation (mean return).", default=5)
+    episodes: int = _doc(
+        "Training episodes per fitness evaluation (mean return; default 2: see docs/decisions.md).", default=2
+    )
     nsteps: int = _doc(
         "Step limit per episode (Algorithm 1's nsteps; 0 = the env's own time limit).", default=0
     )
@@ -94,8 +96,9 @@ class TrainConfig:
     max_generations: int = _doc("Budget: stop after this many generations (0 = no limit).", default=0)
     validate_every: int = _doc(
         "Score the generation's best and CMA-ES's mean on the validation seeds every this "
-        "many generations; the best of them is the incumbent.",
-        default=5,
+        "many generations; the best of them is the incumbent (default 10: validation then costs "
+        "about a fifth of the training steps; see docs/decisions.md).",
+        default=10,
     )
     val_episodes: int = _doc("Validation episodes (fixed seeds, disjoint from others).", default=30)
     test_episodes: int = _doc("Held-out test episodes for the final incumbent.", default=100)
