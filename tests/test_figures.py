@@ -87,10 +87,18 @@ def test_learning_curves_use_the_label_colours_and_name_missing_runs(results):
     missing = pd.read_csv(results / "missing.csv")
     with style.use():
         fig = figures.learning_curves(summary, curves, "CartPole-v1", missing, grid_points=20)
-    lines = {l.get_label(): l for l in fig.axes[0].get_lines()}
-    assert lines["tree/linear (n=2)"].get_color() == style.LABEL_COLORS["tree/linear"]
-    assert lines["mlp (n=2)"].get_color() == style.LABEL_COLORS["mlp"]
-    notes = [t.get_text() for t in fig.texts]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["best training return so far", "incumbent's validation return"]
+    for ax in fig.axes:  # both panels: training and validation
+        lines = {l.get_label(): l for l in ax.get_lines()}
+        assert lines["tree/linear (n=2)"].get_color() == style.LABEL_COLORS["tree/linear"]
+        assert lines["mlp (n=2)"].get_color() == style.LABEL_COLORS["mlp"]
+    # the validation panel's median is the runs' incumbent_val, carried forward: at the end
+    # of the grid it is the median of the runs' last incumbent_val
+    tl = curves[(curves["slug"] == "CartPole-v1") & (curves["label"] == "tree/linear")]
+    last = tl.sort_values("generation").groupby(["experiment", "seed"])["incumbent_val"].last()
+    y = {l.get_label(): l for l in fig.axes[1].get_lines()}["tree/linear (n=2)"].get_ydata()
+    assert y[-1] == pytest.approx(float(last.median()))
+    notes = [t.get_text() for t in fig.texts if t.get_text() != fig.get_suptitle()]
     assert notes == ["Missing 1 runs (not drawn): tl/seed2."]
 
 

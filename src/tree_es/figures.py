@@ -3,8 +3,9 @@
 One function per figure kind, each returning a matplotlib Figure for one environment
 (`slug`, see tree_es.experiments.env_slug) or for all of them:
 
-- `learning_curves`: best-so-far training return against env steps, median over seeds with
-  the interquartile range, each run carried forward on a common env-step grid;
+- `learning_curves`: best-so-far training return and the incumbent's validation return
+  against env steps, median over seeds with the interquartile range, each run carried
+  forward on a common env-step grid;
 - `score_boxes`: final test score of every run over a box per model label, with the IQM;
 - `solved_fraction`: fraction of seeds solved per environment and label;
 - `tree_growth`: tree size against env steps, with a tick where the tree grew (2.3.3);
@@ -170,31 +171,45 @@ def _title(summary: pd.DataFrame, what: str) -> str:
 
 
 # ---- the figures ----------------------------------------------------------------------------
+#: the two panels of `learning_curves`: curves.csv column and y label
+CURVE_PANELS = (
+    ("best_so_far", "best training return so far"),
+    ("incumbent_val", "incumbent's validation return"),
+)
+
+
 def learning_curves(
     summary: pd.DataFrame, curves: pd.DataFrame, slug: str, missing: pd.DataFrame | None = None,
     grid_points: int = 200,
 ):
-    """Best-so-far training return against env steps: median over seeds, IQR band, threshold."""
+    """Against env steps, median over seeds with the IQR band and the threshold: the best
+    training return so far (the optimizer's view: the best of a generation's means over a
+    few episodes, optimistic) and the incumbent's mean return on the fixed validation
+    episodes (what the run would return if it stopped there)."""
     s, c = summary[summary["slug"] == slug], curves[curves["slug"] == slug]
     group = group_column(s)
-    fig, axes = _figure()
-    ax = axes[0, 0]
+    fig, axes = _figure(width=10.0, ncols=2, sharey=True)
     if c.empty:
-        _empty(ax, "no runs yet")
+        for ax in axes[0]:
+            _empty(ax, "no runs yet")
     else:
         grid = step_grid(c, grid_points)
-        bands = curve_bands(c, group, grid)
         colors = style.group_colors(groups_in_order(s, group))
-        for key in groups_in_order(s, group):
-            b = bands[bands[group] == key]
-            n = int(s[s[group] == key].shape[0])
-            ax.plot(b["env_steps"], b["median"], color=colors[key], label=f"{key} (n={n})")
-            ax.fill_between(b["env_steps"], b["q25"], b["q75"], color=colors[key], alpha=0.2, linewidth=0)
-        _threshold(ax, threshold_of(s))
-        _steps_axis(ax)
-        ax.set_ylabel("best training return so far")
-        ax.legend(loc="best")
-    ax.set_title(_title(s, "learning curves (median, IQR)"))
+        for ax, (value, ylabel) in zip(axes[0], CURVE_PANELS):
+            bands = curve_bands(c, group, grid, value)
+            for key in groups_in_order(s, group):
+                b = bands[bands[group] == key]
+                n = int(s[s[group] == key].shape[0])
+                ax.plot(b["env_steps"], b["median"], color=colors[key], label=f"{key} (n={n})")
+                ax.fill_between(b["env_steps"], b["q25"], b["q75"], color=colors[key], alpha=0.2, linewidth=0)
+            _threshold(ax, threshold_of(s))
+            _steps_axis(ax)
+            ax.set_ylabel(ylabel)
+            ax.yaxis.set_tick_params(labelleft=True)
+        axes[0, 1].legend(loc="best")
+    axes[0, 0].set_title("training (optimistic)")
+    axes[0, 1].set_title("validation (fixed episodes)")
+    fig.suptitle(_title(s, "learning curves (median, IQR)"), fontweight="bold")
     _note(fig, missing_note(missing, slug))
     return fig
 

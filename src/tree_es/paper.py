@@ -746,8 +746,10 @@ def write_numbers(
 # -- generated sections --------------------------------------------------------------------
 
 FIGURE_CAPTIONS = {
-    "curves": "Learning curves: the best training return so far against environment steps, "
-    "median over seeds with the interquartile range shaded; the dashed line is the solve threshold.",
+    "curves": "Learning curves against environment steps: the best training return so far "
+    "(left; the best of each generation's means over a few episodes, so optimistic) and the "
+    "incumbent's mean return on the fixed validation episodes (right); median over seeds with "
+    "the interquartile range shaded; the dashed line is the solve threshold.",
     "scores": "Test returns of every run, one point per seed, with their quartiles (box) and "
     "interquartile mean (diamond); the dashed line is the solve threshold.",
     "iqm": "Interquartile mean of the test returns of each model with its \\ConfidencePct{} "
