@@ -1,5 +1,5 @@
 # The thesis's experiments: LunarLander-v3 and BipedalWalker-v3 (normal and hardcore),
-# 10 seeds, thesis budgets. About 130 CPU hours (config/README.md, "Budgets"): run it on
+# 10 seeds, thesis budgets. About 140 CPU hours (config/README.md, "Budgets"): run it on
 # a cluster, e.g. snakemake --configfile config/thesis.yaml --executor slurm --jobs 100
 experiments: config/experiments_thesis.tsv
 
