@@ -284,7 +284,7 @@ def bench_envpool(
         return None, None, "envpool is not installed (pip install -e '.[fast]'): skipped"
     layout, W = population(env_id, {}, 3, P, seed)
     seeds = episode_seeds(seed, "train", 3, E)
-    row_w, row_s = np.repeat(W, E, axis=0), np.tile(seeds, P)  # Evaluator's rows
+    row_w, row_s = rows(W, seeds)
     with Evaluator(env_id, {}, nsteps, backend="gymnasium") as g, Evaluator(env_id, {}, nsteps, backend="envpool") as e:
         steps: dict[str, list[int]] = {"g": [], "e": []}
 
