@@ -9,6 +9,7 @@ writes the summary, figures and tables and lists the crashed run in results/miss
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -241,3 +242,19 @@ def test_test_config_end_to_end(tmp_path):
         f.write(NEW_ROW)
     dry = snakemake(work, "-n", "--configfile", "config/test.yaml", "--", "figures", "tables")
     assert train_jobs(dry.stdout + dry.stderr) == {("cartpole_new", 100), ("cartpole_new", 101)}
+
+
+def test_a_training_job_with_two_threads_runs_its_worker_processes(tmp_path):
+    """threads: 2 (as in config/walker.yaml) makes train.py spawn a worker process, which
+    imports the job's script again; the script must not run its body there."""
+    work = copy_workflow(tmp_path / "wf")
+    text = (work / "config/test.yaml").read_text()
+    assert "  threads: 1\n" in text
+    (work / "config/two.yaml").write_text(text.replace("  threads: 1\n", "  threads: 2\n"))
+    target = "results/runs/cartpole_tree_linear/seed100/run.json"
+    result = snakemake(work, target, "--configfile", "config/two.yaml")
+    log = work / "logs/train/cartpole_tree_linear/seed100.log"
+    assert result.returncode == 0, (log.read_text() if log.exists() else "") + result.stderr[-3000:]
+    record = json.loads((work / target).read_text())
+    assert record["workers"] == 2
+    assert log.read_text().splitlines()[-1].startswith("done: test_mean ")
