@@ -39,3 +39,17 @@ def test_every_measured_decision_names_its_seeds() -> None:
     for section in with_tables:
         title = section.splitlines()[0]
         assert re.search(r"seeds? \d", section), f"decision {title!r} has a table but names no seeds"
+
+
+TUNING_TABLES = sorted((ROOT / "config" / "tuning").glob("*.tsv"))
+
+
+def test_the_tuning_tables_are_found() -> None:
+    assert "lander_baselines.tsv" in {p.name for p in TUNING_TABLES}
+
+
+@pytest.mark.parametrize("path", TUNING_TABLES, ids=lambda p: p.name)
+def test_tuning_tables_use_tuning_seeds_only(path: Path) -> None:
+    seeds = [seed for e in load_experiments(path, check_envs=False) for _, seed in e.runs()]
+    outside = sorted({s for s in seeds if s < TUNING_SEEDS})
+    assert seeds and not outside, f"{path.name} tunes on seeds {outside[:5]}, below the tuning range {TUNING_SEEDS}"
