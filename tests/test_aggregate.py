@@ -39,9 +39,16 @@ def write_fake_run(
     steps_to_solve: int | None = None,
     wall_to_solve: float | None = None,
     wall_s: float = 2.5,
+    validated: tuple[bool, ...] | None = None,
+    val_steps: int = 40,
+    generation_solved: int | None = None,
     **config_kw,
 ) -> dict:
-    """A run folder as tree_es.search.train writes it, with the given numbers; returns run.json."""
+    """A run folder as tree_es.search.train writes it, with the given numbers; returns run.json.
+
+    `validated`: the generations that validated (default the first and the last, as a run
+    that ends on its budget does), each costing `val_steps` validation env steps.
+    """
     from tree_es.models import build_model
     from tree_es.policy import Adapter, make_env
     from tree_es.records import LOG_COLUMNS, model_record, write_csv, write_json
@@ -50,6 +57,7 @@ def write_fake_run(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     best_so_far = np.maximum.accumulate(np.asarray(best, dtype=float))
+    validated = validated if validated is not None else tuple(i in (0, len(steps) - 1) for i in range(len(steps)))
     rows = []
     for i, (s, b, bs, n) in enumerate(zip(steps, best, best_so_far, nodes)):
         rows.append(
@@ -62,7 +70,7 @@ def write_fake_run(
                 "mean": b / 2,
                 "std": 1.0,
                 "best_so_far": bs,
-                "val_score": None,
+                "val_score": bs if validated[i] else None,
                 "incumbent_val": bs,
                 "sigma": 0.5,
                 "n_nodes": n,
@@ -97,6 +105,7 @@ def write_fake_run(
         "workers": 1,
         "generations": len(steps),
         "env_steps": steps[-1],
+        "val_env_steps": val_steps * sum(validated),
         "wall_s": wall_s,
         "test_mean": float(np.mean(test)),
         "test_std": float(np.std(test)),
@@ -105,6 +114,7 @@ def write_fake_run(
         "solved": bool(np.mean(test) >= threshold),
         "steps_to_solve": steps_to_solve,
         "wall_to_solve": wall_to_solve,
+        "generation_solved": generation_solved,
         "n_nodes": built.n_nodes,
         "n_nodes_pruned": max(built.n_nodes - 2, 1),
         "depth": built.depth,

@@ -12,8 +12,17 @@ from test_aggregate import write_fake_run
 
 from tree_es.study import figures, stats, style
 from tree_es.study.aggregate import best_run, group_column, write_aggregates
-from tree_es.study.figures.common import FigureData, FigureOptions, carry_forward, curve_bands, swept_columns
-from tree_es.study.figures.curves import learning_curves, size_during_generations
+from tree_es.study.budget import STEPS, WALL
+from tree_es.study.figures.common import (
+    STEPS_LABEL,
+    FigureData,
+    FigureOptions,
+    carry_forward,
+    curve_bands,
+    swept_columns,
+    wall_unit,
+)
+from tree_es.study.figures.curves import learning_curves, learning_curves_wall, size_during_generations
 from tree_es.study.figures.tree import node_label, tree_diagram
 
 
@@ -35,7 +44,8 @@ def test_curve_bands_are_the_iqm_over_runs_with_a_bootstrap_band():
             "best_so_far": [1.0, 5.0, 3.0, 4.0, 2.0, 9.0],
         }
     )
-    bands = curve_bands(curves, "label", np.array([5.0, 10.0, 20.0, 30.0]), reps=300, seed=1)
+    bands = curve_bands(curves, "label", np.array([5.0, 10.0, 20.0, 30.0]), reps=300, seed=1, x="env_steps")
+    assert bands["env_steps"].tolist() == [5.0, 10.0, 20.0, 30.0]
     assert bands["n"].tolist() == [0, 4, 4, 4]
     assert np.isnan(bands["iqm"].iloc[0]) and np.isnan(bands["lo"].iloc[0])
     # at 10 steps the runs hold 1, 3, 2, 9: the IQM trims one from each end -> (2 + 3) / 2
@@ -134,6 +144,58 @@ def test_learning_curves_use_the_label_colours_and_name_missing_runs(results):
     assert notes == ["Missing 1 runs (not drawn): tl/seed2."]
 
 
+def _curve_lines(ax) -> dict:
+    return {ln.get_label(): ln for ln in ax.get_lines() if (ln.get_gid() or "").startswith("curve:")}
+
+
+def test_learning_curves_run_on_training_plus_validation_steps(results):
+    data = FigureData.read(results / "summary.csv", results / "missing.csv", results / "curves.csv")
+    with style.use():
+        fig = learning_curves(data, "CartPole-v1", FigureOptions(grid_points=20, reps=50))
+    assert [ax.get_xlabel() for ax in fig.axes] == [STEPS_LABEL] * 2
+    assert STEPS_LABEL == "environment steps (training + validation)"
+    # the grid ends at the longest run's training + validation steps, past its training steps
+    curves = data.curves
+    for ax in fig.axes:
+        lines = _curve_lines(ax)
+        assert sorted(lines) == ["mlp (n=2)", "tree/linear (n=2)"]
+        x = lines["tree/linear (n=2)"].get_xdata()
+        assert x[-1] == curves[STEPS].max() == 300 + 80 and x[-1] > curves["env_steps"].max()
+
+
+def test_learning_curves_against_wall_time_are_a_registered_figure(results):
+    kind = figures.FIGURES["curves_wall"]
+    assert kind.per_env and kind.curves and kind.draw is learning_curves_wall
+    assert figures.kind_of("curves_wall_CartPole-v1") is kind and figures.kind_of("curves_CartPole-v1").name == "curves"
+    runs = figures.EnvRuns(trees=True, baselines=True, sweep=False)
+    assert "curves_wall_CartPole-v1" in figures.figure_stems({"CartPole-v1": runs})
+    stopped = "carried forward flat at its last value"
+    assert stopped in kind.caption and stopped in figures.FIGURES["curves"].caption and stopped in kind.report
+    data = FigureData.read(results / "summary.csv", results / "missing.csv", results / "curves.csv")
+    with style.use():
+        fig = learning_curves_wall(data, "CartPole-v1", FigureOptions(grid_points=20, reps=50))
+    assert [ax.get_xlabel() for ax in fig.axes] == ["wall-clock time (s)"] * 2
+    assert "against wall-clock time" in fig.get_suptitle()
+    for ax in fig.axes:
+        lines = _curve_lines(ax)
+        assert sorted(lines) == ["mlp (n=2)", "tree/linear (n=2)"]
+        assert lines["tree/linear (n=2)"].get_xdata()[-1] == pytest.approx(data.curves[WALL].max())  # 0.3 s
+    # the validation panel at the end of the grid: the IQM of the runs' last incumbent_val
+    tl = data.curves[data.curves["label"] == "tree/linear"]
+    last = tl.sort_values("generation").groupby(["experiment", "seed"])["incumbent_val"].last()
+    assert _curve_lines(fig.axes[1])["tree/linear (n=2)"].get_ydata()[-1] == pytest.approx(stats.iqm(last))
+
+
+def test_the_wall_axis_unit_follows_the_longest_run():
+    assert [wall_unit(s) for s in (90.0, 120.0, 7199.0, 7200.0, float("nan"))] == [
+        (1.0, "s"),
+        (60.0, "min"),
+        (60.0, "min"),
+        (3600.0, "h"),
+        (1.0, "s"),
+    ]
+
+
 def test_best_run_and_swept_columns():
     summary = pd.DataFrame(
         {
@@ -158,9 +220,12 @@ def test_tree_size_holds_from_the_start_of_each_generation():
     curves = pd.DataFrame(
         {"experiment": ["e"] * 4, "seed": [0, 0, 1, 1], "env_steps": [10, 20, 5, 9], "n_nodes": [1, 3, 1, 1]}
     )
-    out = size_during_generations(curves)
+    out = size_during_generations(curves, "env_steps")
     assert out["env_steps"].tolist() == [0, 10, 0, 5]  # generation 2 of seed 0 ran the 3-node tree from 10
     assert out["n_nodes"].tolist() == [1, 3, 1, 1]
+    # the growth figures place it on training + validation steps
+    out = size_during_generations(curves.assign(**{STEPS: [15, 30, 8, 12]}))
+    assert out[STEPS].tolist() == [0, 15, 0, 8] and out["env_steps"].tolist() == [10, 20, 5, 9]
 
 
 LANDER_FEATURES = ["x", "y", "vx", "vy", "angle", "angular_velocity", "left_leg", "right_leg"]

@@ -125,7 +125,7 @@ def test_tables_leave_growth_rows_to_the_growth_comparison(results, tmp_path):
     text = (tmp_path / "growth_CartPole-v1.tex").read_text()
     assert (
         r"tl\_thesis & random from depth 0, on validation stagnation, patience 20, cold restart, at most 15 "
-        r"nodes & 2 & 2.0 (2--2) & 3 & 500.0 [500.0, 500.0] & 300 \\"
+        r"nodes & 2 & 2.0 (2--2) & 3 & 500.0 [500.0, 500.0] & 380 \\"  # 300 training + 80 validation steps
     ) in text
     assert r"tl (main) & random from depth 1" in text
     assert r"CartPole-v1 & tree/linear & 0 of 2 & 0 \\" in names["growth_counts"].read_text()

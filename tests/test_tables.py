@@ -71,14 +71,17 @@ def test_numbers_match_the_summary(results):
         assert row["test_std"] == pytest.approx(runs["test_mean"].std(ddof=1)) or len(runs) == 1
         assert row["nodes"] == runs["n_nodes"].median() and row["weights"] == runs["n_weights"].median()
         assert row["wall_s"] == runs["wall_s"].median()
-        solved_steps = runs.loc[runs["solved"], "steps_to_solve"].dropna()
+        assert row["train_steps"] == runs["env_steps"].median() and row["val_steps"] == runs["val_env_steps"].median()
+        solved_steps = runs.loc[runs["solved"], "train_val_steps_to_solve"].dropna()
         assert (row["steps_to_solve"] == solved_steps.median()) or (
             solved_steps.empty and math.isnan(row["steps_to_solve"])
         )
     tl = numbers.loc[("CartPole-v1", "tree/linear")]
     assert (tl["runs"], tl["expected"], tl["solved"]) == (3, 4, 2)
     assert tl["test_mean"] == pytest.approx((495 + 305 + 480) / 3)
-    assert tl["steps_to_solve"] == 2000.0 and tl["wall_s"] == 40.0 and tl["nodes"] == 3.0
+    # training steps to solve 1000 and 3000, plus the 2 x 40 validation steps of each run
+    assert tl["steps_to_solve"] == 2080.0 and tl["wall_s"] == 40.0 and tl["nodes"] == 3.0
+    assert (tl["train_steps"], tl["val_steps"]) == (300.0, 80.0)
     pend = numbers.loc[("Pendulum-v1", "linear")]
     assert (pend["runs"], pend["expected"], pend["solved"]) == (1, 1, 1) and math.isnan(pend["test_std"])
 
@@ -95,11 +98,13 @@ def test_latex_rows_show_the_numbers(results):
         r"\label{tab:results-CartPole-v1}",
     ):
         assert needle in tex
-    assert r"tree/linear & 3 of 4 & 2/3 & 426.7 $\pm$ 105.6 & 2k & 3 & 25 & 40 s \\" in tex
-    assert r"mlp & 2 & 0/2 & 130.0 $\pm$ 28.3 & -- & 18 & 114 & 5.0 min \\" in tex  # median of 200 s and 400 s
+    assert "Steps (train + val) & Steps to solve (train + val)" in tex
+    assert r"tree/linear & 3 of 4 & 2/3 & 426.7 $\pm$ 105.6 & 300 + 80 & 2.1k & 3 & 25 & 40 s \\" in tex
+    assert r"mlp & 2 & 0/2 & 130.0 $\pm$ 28.3 & 300 + 80 & -- & 18 & 114 & 5.0 min \\" in tex  # 200 s, 400 s
+    assert "Steps to solve: median over the solved runs of the env steps, training plus validation" in tex
     assert "Missing runs (not counted): tl/seed3." in tex
     whole = tables.results_latex(numbers, missing)
-    assert r"Pendulum-v1 & linear & 1 & 1/1 & -200.0 & 5M & 1 & 4 & 2.5 h \\" in whole
+    assert r"Pendulum-v1 & linear & 1 & 1/1 & -200.0 & 300 + 80 & 5M & 1 & 4 & 2.5 h \\" in whole
     assert whole.count(r"\midrule") == 2  # header rule + one between the two environments
 
 
@@ -107,7 +112,8 @@ def test_markdown_has_the_same_rows(results):
     summary, missing = _frames(results)
     md = tables.results_markdown(tables.results_numbers(summary, missing), missing)
     assert "## CartPole-v1" in md and "## Pendulum-v1" in md
-    assert "| tree/linear | 3 of 4 | 2/3 | 426.7 ± 105.6 | 2k | 3 | 25 | 40 s |" in md
+    assert "| Model | Runs | Solved | Test return | Steps (train + val) | Steps to solve (train + val) |" in md
+    assert "| tree/linear | 3 of 4 | 2/3 | 426.7 ± 105.6 | 300 + 80 | 2.1k | 3 | 25 | 40 s |" in md
     assert "Missing runs (not counted): tl/seed3." in md
 
 
@@ -127,7 +133,7 @@ def test_steps_to_solve_counts_only_solved_runs(tmp_path):
     summary, _, missing = write_aggregates(expected, tmp_path / "s.csv", tmp_path / "c.csv", tmp_path / "m.csv")
     assert summary["solved"].tolist() == [True, False, True]
     row = tables.results_numbers(summary, missing).iloc[0]
-    assert row["steps_to_solve"] == 2000.0  # median of 1000 and 3000, not of 1000, 9000, 3000
+    assert row["steps_to_solve"] == 2080.0  # median of 1000 and 3000 (+ 80 validation), not of 1000, 9000, 3000
 
 
 def _rows(tex: str) -> list[list[str]]:
@@ -156,7 +162,11 @@ def test_written_table_cells_equal_the_summary(results, tmp_path):
         assert cells[1].split(" of ")[0] == str(len(runs))
         assert cells[2] == f"{int(runs['solved'].sum())}/{len(runs)}"
         assert cells[3] == rf"{runs['test_mean'].mean():.1f} $\pm$ {runs['test_mean'].std(ddof=1):.1f}"
-        assert cells[5] == f"{runs['n_nodes'].median():.0f}" and cells[6] == f"{runs['n_weights'].median():.0f}"
+        train, val = runs["env_steps"].median(), runs["val_env_steps"].median()
+        assert cells[4] == f"{latex.cell_steps(train)} + {latex.cell_steps(val)}"
+        solved = runs.loc[runs["solved"], "train_val_steps_to_solve"]
+        assert cells[5] == latex.cell_steps(solved.median() if len(solved) else math.nan)
+        assert cells[6] == f"{runs['n_nodes'].median():.0f}" and cells[7] == f"{runs['n_weights'].median():.0f}"
     stats_rows = _rows(outputs["stats"].read_text())
     for cells in stats_rows:
         runs = summary[summary["label"] == cells[1]]

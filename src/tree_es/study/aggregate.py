@@ -5,8 +5,12 @@ docs/architecture.md) that an experiments table expects and returns three frames
 
 - summary: one row per run, with its identity (experiment, env, env_kwargs, slug, label,
   seed), every config field of its run.json, and its results (test score, solved, steps and
-  wall time to the first solve, final size, ...);
-- curves: every generation of every run (log.csv) with the run's identity columns;
+  wall time to the first solve, final size, ...), with its steps as training, validation and
+  both (`env_steps`, `val_env_steps`, `train_val_env_steps`; to the first solve
+  `steps_to_solve`, training only, and `train_val_steps_to_solve`);
+- curves: every generation of every run (log.csv) with the run's identity columns, and the
+  validation steps spent by its end (`val_env_steps`) with the training plus validation total
+  (`train_val_env_steps`, the budget figures' x; tree_es.study.budget derives both);
 - missing: the expected runs without a complete, readable run folder, and why.
 
 Figures and tables read only these files, never the run folders. They group runs by model
@@ -31,7 +35,7 @@ from typing import Any
 import pandas as pd
 
 from ..experiments import env_slug
-from . import style
+from . import budget, style
 
 RUN_FILES = ("log.csv", "tree.json", "eval.csv", "run.json")
 ID_COLUMNS = ["experiment", "env", "env_kwargs", "slug", "label", "seed", "role"]
@@ -42,8 +46,11 @@ RESULT_COLUMNS = [
     "solve_threshold",
     "solved",
     "steps_to_solve",
+    budget.STEPS_TO_SOLVE,
     "wall_to_solve",
     "env_steps",
+    "val_env_steps",
+    budget.STEPS,
     "generations",
     "wall_s",
     "n_nodes",
@@ -57,7 +64,8 @@ RESULT_COLUMNS = [
     "workers",
     "git_commit",
 ]
-"""run.json results in the order summary.csv shows them; other scalar keys follow."""
+"""run.json results in the order summary.csv shows them (the two train_val columns derived,
+`with_validation_steps`); other scalar keys follow."""
 SKIP_KEYS = {"config", "versions", "seed", "label"}
 MISSING_COLUMNS = ["experiment", "seed", "slug", "label", "path", "reason", "role"]
 MAIN_ROLE, GROWTH_ROLE = "model", "growth"
@@ -118,6 +126,38 @@ def read_run(folder: str | Path, experiment: str, role: str = MAIN_ROLE) -> tupl
     for key, value in results.items():
         row[key] = _cell(value)
     row["path"] = folder.as_posix()
+    return with_validation_steps(row, log, config, record)
+
+
+def _number(value: Any) -> float:
+    try:
+        return math.nan if value is None else float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def with_validation_steps(
+    row: dict[str, Any], log: pd.DataFrame, config: Mapping[str, Any], record: Mapping[str, Any]
+) -> tuple[dict[str, Any], pd.DataFrame]:
+    """The summary row and the log with the validation steps placed (tree_es.study.budget):
+    per generation `val_env_steps` (cumulative) and `train_val_env_steps` in the log, the
+    run's `train_val_env_steps` and `train_val_steps_to_solve` in the row. NaN where run.json
+    records no validation total."""
+    total = _number(record.get("val_env_steps"))
+    train = _number(record.get("env_steps"))
+    visits = config.get("growth") == "visits"
+    last = float(pd.to_numeric(log["env_steps"], errors="coerce").iloc[-1]) if len(log) else 0.0
+    dropped = bool(train > last)  # the generation that would pass the budget was dropped (search._out_of_budget)
+    val = budget.validation_steps(log, total, visits, dropped)
+    log = log.assign(**{budget.VAL_STEPS: val, budget.STEPS: pd.to_numeric(log["env_steps"], errors="coerce") + val})
+    solve_val = budget.validation_steps_to_solve(
+        log, total, _number(record.get("steps_to_solve")), _number(record.get("generation_solved")), visits, dropped
+    )
+    row = {
+        **row,
+        budget.STEPS: train + total,
+        budget.STEPS_TO_SOLVE: _number(record.get("steps_to_solve")) + solve_val,
+    }
     return row, log
 
 

@@ -1,9 +1,9 @@
 """Tables of the results chapter (thesis ch. 3), from results/summary.csv and missing.csv.
 
 `results_numbers` computes, per environment and model label, the numbers every results table
-shows (runs, solved/total, test return mean and std over seeds, median env steps to solve,
-median nodes, weights and wall time); `results_latex` and `results_markdown` only format
-them. `hyperparameter_latex` lists the configuration in force, `stats_latex` and
+shows (runs, solved/total, test return mean and std over seeds, median env steps spent and to
+solve, training and validation counted, median nodes, weights and wall time);
+`results_latex` and `results_markdown` only format them. `hyperparameter_latex` lists the configuration in force, `stats_latex` and
 `improvement_latex` the interquartile means and probabilities of improvement of tree_es.stats.
 Every table of the comparison reads the role model rows only (tree_es.study.aggregate.main_runs);
 `growth_counts_latex` says how often trees grew on every environment and `growth_latex` is
@@ -24,7 +24,7 @@ import pandas as pd
 
 from .. import config
 from ..experiments import Experiment, env_display
-from . import growth, significance, stats
+from . import budget, growth, significance, stats
 from .aggregate import group_column, groups_in_order, main_runs, read_missing
 from .latex import cell_number, cell_steps, cell_wall, tex_escape, texttt
 
@@ -37,6 +37,8 @@ NUMBER_COLUMNS = [
     "solved",
     "test_mean",
     "test_std",
+    "train_steps",
+    "val_steps",
     "steps_to_solve",
     "nodes",
     "weights",
@@ -44,10 +46,22 @@ NUMBER_COLUMNS = [
 ]
 RESULTS_NOTE = (
     "Test return: mean ± standard deviation over seeds of each run's mean over its test episodes. "
-    "Steps to solve: median over the solved runs of the env steps until the incumbent's validation "
-    "score first reached the threshold. Nodes, weights and wall time: medians over runs."
+    "Steps (train + val): medians over runs of the env steps spent training and of those spent "
+    "validating (the budget limits the first). Steps to solve: median over the solved runs of the "
+    "env steps, training plus validation, until the incumbent's validation score first reached the "
+    "threshold. Nodes, weights and wall time: medians over runs."
 )
-HEADER = ["Model", "Runs", "Solved", "Test return", "Steps to solve", "Nodes", "Weights", "Wall time"]
+HEADER = [
+    "Model",
+    "Runs",
+    "Solved",
+    "Test return",
+    "Steps (train + val)",
+    "Steps to solve (train + val)",
+    "Nodes",
+    "Weights",
+    "Wall time",
+]
 
 
 # ---- numbers --------------------------------------------------------------------------------
@@ -56,13 +70,20 @@ def _median(x: pd.Series) -> float:
     return float(x.median()) if len(x) else math.nan
 
 
+def _column(frame: pd.DataFrame, name: str) -> pd.Series:
+    """A summary column, or NaNs where the summary has none (run folders from before it)."""
+    return frame[name] if name in frame.columns else pd.Series(math.nan, index=frame.index, dtype=float)
+
+
 def results_numbers(summary: pd.DataFrame, missing: pd.DataFrame | None = None) -> pd.DataFrame:
     """Per environment and label (or experiment, in a sweep): the numbers of the results table.
 
     `runs` counts the runs in summary.csv, `expected` adds the missing ones; `test_mean` and
     `test_std` are the mean and sample standard deviation over seeds of each run's test
-    mean; `steps_to_solve` is the median over the solved runs (those whose test score
-    reached the threshold) of the env steps until their incumbent's validation score first
+    mean; `train_steps` and `val_steps` the medians over runs of the env steps spent training
+    and validating; `steps_to_solve` is the median over the solved runs (those whose test
+    score reached the threshold) of the env steps, training plus validation
+    (summary.csv train_val_steps_to_solve), until their incumbent's validation score first
     did, the same definition as the chapter's text.
     """
     missing = missing if missing is not None else pd.DataFrame(columns=["slug", "label", "experiment"])
@@ -88,7 +109,9 @@ def results_numbers(summary: pd.DataFrame, missing: pd.DataFrame | None = None) 
                     "solved": int(g["solved"].astype(bool).sum()),
                     "test_mean": float(scores.mean()) if len(scores) else math.nan,
                     "test_std": float(scores.std(ddof=1)) if len(scores) > 1 else math.nan,
-                    "steps_to_solve": _median(g["steps_to_solve"][g["solved"].astype(bool)]),
+                    "train_steps": _median(_column(g, "env_steps")),
+                    "val_steps": _median(_column(g, "val_env_steps")),
+                    "steps_to_solve": _median(_column(g, budget.STEPS_TO_SOLVE)[g["solved"].astype(bool)]),
                     "nodes": _median(g["n_nodes"]),
                     "weights": _median(g["n_weights"]),
                     "wall_s": _median(g["wall_s"]),
@@ -108,6 +131,7 @@ def _cells(r: pd.Series, tex: bool) -> list[str]:
         runs,
         f"{r['solved']}/{r['runs']}",
         test,
+        f"{cell_steps(r['train_steps'])} + {cell_steps(r['val_steps'])}",
         cell_steps(r["steps_to_solve"]),
         cell_number(r["nodes"], 0),
         cell_number(r["weights"], 0),
@@ -159,13 +183,13 @@ def results_latex(numbers: pd.DataFrame, missing: pd.DataFrame, slug: str | None
                 for i, (_, r) in enumerate(g.iterrows())
             ]
             blocks.append(block)
-        caption, label, align = "Results of every environment and model.", "tab:results", "llrrrrrrr"
+        caption, label, align = "Results of every environment and model.", "tab:results", "llrrrrrrrr"
     else:
         header = HEADER
         blocks = [[_cells(r, True) for _, r in rows.iterrows()]]
         env = rows["env"].iloc[0] if len(rows) else slug
         caption = f"{texttt(env)}: results per model."
-        label, align = f"tab:results-{slug}", "lrrrrrrr"
+        label, align = f"tab:results-{slug}", "lrrrrrrrr"
     lines = _head("results/summary.csv", caption, label) + _tabular(header, blocks, align)
     return "\n".join(lines + _notes([note, missing_text(missing, slug, tex=True)])) + "\n"
 

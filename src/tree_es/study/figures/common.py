@@ -24,13 +24,14 @@ from ...config import TrainConfig
 from ...experiments import env_display
 from .. import stats, style
 from ..aggregate import MISSING_COLUMNS, group_column, groups_in_order, main_runs, read_missing
+from ..budget import STEPS, carry_forward
 
 
 @dataclass(frozen=True)
 class FigureOptions:
     """Settings of the figure rules (config figures: and stats:)."""
 
-    grid_points: int = 200  # env-step grid of the learning curves
+    grid_points: int = 200  # grid (env steps or seconds) of the learning curves
     reps: int = 2000  # bootstrap resamples of every confidence interval
     alpha: float = 0.05  # 1 - confidence level
     seed: int = 0  # bootstrap seed
@@ -101,32 +102,25 @@ CONFIG_COLUMNS = tuple(
 
 
 # ---- data helpers ---------------------------------------------------------------------------
-def carry_forward(x: np.ndarray, y: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """A run's value at each grid point: the last y recorded at x <= grid (NaN before x[0])."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    order = np.argsort(x, kind="stable")
-    x, y = x[order], y[order]
-    idx = np.searchsorted(x, grid, side="right") - 1
-    return np.where(idx >= 0, y[np.clip(idx, 0, None)], np.nan)
+def step_grid(curves: pd.DataFrame, points: int, x: str = STEPS) -> np.ndarray:
+    """`points` values of `x` (curves.csv column: training + validation env steps, or wall_s)
+    from 0 to the longest run's last."""
+    end = float(pd.to_numeric(curves[x], errors="coerce").max()) if len(curves) else math.nan
+    return np.linspace(0.0, end if math.isfinite(end) else 1.0, points)
 
 
-def step_grid(curves: pd.DataFrame, points: int) -> np.ndarray:
-    """`points` env-step values from 0 to the longest run's last step."""
-    end = float(curves["env_steps"].max()) if len(curves) else 1.0
-    return np.linspace(0.0, end, points)
-
-
-def run_values(runs: pd.DataFrame, grid: np.ndarray, value: str) -> np.ndarray:
-    """Shape (runs, grid): each run's `value` carried forward on the grid."""
+def run_values(runs: pd.DataFrame, grid: np.ndarray, value: str, x: str = STEPS) -> np.ndarray:
+    """Shape (runs, grid): each run's `value` carried forward on the grid of `x`."""
     return np.vstack(
         [
-            carry_forward(run["env_steps"].to_numpy(), run[value].to_numpy(), grid)
+            carry_forward(run[x].to_numpy(), run[value].to_numpy(), grid)
             for _, run in runs.groupby(["experiment", "seed"], sort=True)
         ]
     )
 
 
-BAND_COLUMNS = ["env_steps", "iqm", "lo", "hi", "n"]
+BAND_COLUMNS = ["iqm", "lo", "hi", "n"]
+"""Per grid point of `curve_bands`, after the group and the grid column."""
 
 
 def iqm_band(values: np.ndarray, reps: int = 2000, alpha: float = 0.05, seed: int = 0) -> pd.DataFrame:
@@ -140,7 +134,7 @@ def iqm_band(values: np.ndarray, reps: int = 2000, alpha: float = 0.05, seed: in
         if key not in cache:
             cache[key] = stats.stratified_bootstrap_ci(column, stats.iqm, reps, alpha, seed)
         rows.append((*cache[key], int(np.sum(~np.isnan(column)))))
-    return pd.DataFrame(rows, columns=BAND_COLUMNS[1:])
+    return pd.DataFrame(rows, columns=BAND_COLUMNS)
 
 
 def curve_bands(
@@ -151,13 +145,15 @@ def curve_bands(
     reps: int = 2000,
     alpha: float = 0.05,
     seed: int = 0,
+    x: str = STEPS,
 ) -> pd.DataFrame:
-    """Per group and grid point: the IQM over runs with its bootstrap band, and n runs."""
+    """Per group and grid point of `x` (a column of that name): the IQM over runs with its
+    bootstrap band, and n runs."""
     rows = []
     for key, runs in curves.groupby(group, sort=False):
-        band = iqm_band(run_values(runs, grid, value), reps, alpha, seed)
-        rows.append(band.assign(**{group: key, "env_steps": grid})[[group, *BAND_COLUMNS]])
-    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=[group, *BAND_COLUMNS])
+        band = iqm_band(run_values(runs, grid, value, x), reps, alpha, seed)
+        rows.append(band.assign(**{group: key, x: grid})[[group, x, *BAND_COLUMNS]])
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=[group, x, *BAND_COLUMNS])
 
 
 def threshold_of(summary: pd.DataFrame) -> float:
@@ -227,12 +223,31 @@ def empty(ax, text: str) -> None:
     ax.set_yticks([])
 
 
+STEPS_LABEL = "environment steps (training + validation)"
+"""The x label of every figure against env steps: they count validation steps too."""
+
+
 def steps_axis(ax) -> None:
-    """The x axis as environment steps with engineering units (20k, 1.5M)."""
+    """The x axis as training + validation env steps with engineering units (20k, 1.5M)."""
     from matplotlib.ticker import EngFormatter
 
     ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-    ax.set_xlabel("environment steps")
+    ax.set_xlabel(STEPS_LABEL)
+
+
+WALL_UNITS = ((7200.0, 3600.0, "h"), (120.0, 60.0, "min"), (0.0, 1.0, "s"))
+"""(longest run from, seconds per unit, unit) of the wall-clock axis."""
+
+
+def wall_unit(seconds: float) -> tuple[float, str]:
+    """The unit a wall-clock axis reaching `seconds` is drawn in: (seconds per unit, name)."""
+    end = seconds if math.isfinite(seconds) else 0.0
+    return next((per, name) for start, per, name in WALL_UNITS if end >= start)
+
+
+def wall_axis(ax, unit: str) -> None:
+    """The x axis as wall-clock time of the runs, in `unit` (s, min or h)."""
+    ax.set_xlabel(f"wall-clock time ({unit})")
 
 
 def threshold(ax, value: float, horizontal: bool = True) -> None:

@@ -1,8 +1,10 @@
 """Figures over generations (thesis ch. 3): learning curves, tree growth (thesis 2.3.3) and
 the growth comparison of an env's growth variants.
 
-Both read curves.csv: each run's rows carried forward on a common env-step grid, so a run
-that stopped early (solved, or out of budget) keeps its last value to the grid's end.
+All read curves.csv: each run's rows carried forward on a common grid, so a run that stopped
+early (solved, or out of budget) keeps its last value to the grid's end. The grid is of env
+steps, training plus validation (tree_es.study.budget.STEPS), or for `learning_curves_wall`
+of the runs' wall-clock seconds.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import pandas as pd
 
 from .. import style
 from ..aggregate import growth_runs
+from ..budget import STEPS, WALL
 from .common import (
     FigureData,
     FigureOptions,
@@ -28,6 +31,8 @@ from .common import (
     threshold,
     threshold_of,
     title,
+    wall_axis,
+    wall_unit,
 )
 
 CURVE_PANELS = (
@@ -38,10 +43,19 @@ CURVE_PANELS = (
 
 
 def learning_curves(data: FigureData, slug: str | None, options: FigureOptions):
-    """Against env steps, the IQM over seeds with its bootstrap confidence band and the
-    threshold: the best training return so far (the optimizer's view: the best of a
-    generation's means over a few episodes, optimistic) and the incumbent's mean return on
-    the fixed validation episodes (what the run would return if it stopped there)."""
+    """Against env steps (training + validation), the IQM over seeds with its bootstrap
+    confidence band and the threshold: the best training return so far (the optimizer's view:
+    the best of a generation's means over a few episodes, optimistic) and the incumbent's mean
+    return on the fixed validation episodes (what the run would return if it stopped there)."""
+    return _learning_curves(data, slug, options, STEPS)
+
+
+def learning_curves_wall(data: FigureData, slug: str | None, options: FigureOptions):
+    """`learning_curves` against the runs' wall-clock time (log.csv wall_s) instead of env steps."""
+    return _learning_curves(data, slug, options, WALL)
+
+
+def _learning_curves(data: FigureData, slug: str | None, options: FigureOptions, x: str):
     s, c = data.env(slug), data.curves[data.curves["slug"] == slug]
     group, keys, colors = groups(s)
     fig, axes = new_figure(width=10.0, ncols=2, sharey=True)
@@ -49,48 +63,54 @@ def learning_curves(data: FigureData, slug: str | None, options: FigureOptions):
         for ax in axes[0]:
             empty(ax, "no runs yet")
     else:
-        grid = step_grid(c, options.grid_points)
+        grid = step_grid(c, options.grid_points, x)
+        per, unit = wall_unit(grid[-1]) if x == WALL else (1.0, "")
         for ax, (value, ylabel, _) in zip(axes[0], CURVE_PANELS):
-            bands = curve_bands(c, group, grid, value, options.reps, options.alpha, options.seed)
+            bands = curve_bands(c, group, grid, value, options.reps, options.alpha, options.seed, x)
             for key in keys:
                 b = bands[bands[group] == key]
                 n = int(s[s[group] == key].shape[0])
                 ax.plot(
-                    b["env_steps"],
+                    b[x] / per,
                     b["iqm"],
                     color=colors[key],
                     linestyle=style.linestyle(key),
                     label=f"{key} (n={n})",
                     gid=f"curve:{key}",
                 )
-                ax.fill_between(b["env_steps"], b["lo"], b["hi"], color=colors[key], alpha=0.2, linewidth=0)
+                ax.fill_between(b[x] / per, b["lo"], b["hi"], color=colors[key], alpha=0.2, linewidth=0)
             threshold(ax, threshold_of(s))
-            steps_axis(ax)
+            if x == WALL:
+                wall_axis(ax, unit)
+            else:
+                steps_axis(ax)
             ax.set_ylabel(ylabel)
             ax.yaxis.set_tick_params(labelleft=True)
         axes[0, 1].legend(loc="best")
     for ax, (_, _, panel) in zip(axes[0], CURVE_PANELS):
         ax.set_title(panel)
     level = f"{100 * (1 - options.alpha):.0f}%"
-    fig.suptitle(title(s, f"learning curves (IQM, {level} bootstrap CI)"), fontweight="bold")
+    against = "against wall-clock time, " if x == WALL else ""
+    fig.suptitle(title(s, f"learning curves ({against}IQM, {level} bootstrap CI)"), fontweight="bold")
     note(fig, missing_note(data.missing, slug))
     return fig
 
 
-def size_during_generations(curves: pd.DataFrame) -> pd.DataFrame:
-    """Curves with each generation's tree size placed at the env steps where it started.
+def size_during_generations(curves: pd.DataFrame, x: str = STEPS) -> pd.DataFrame:
+    """Curves with each generation's tree size placed at the env steps (column `x`) where it started.
 
     log.csv records a generation at its end, before a growth decided then; the tree a
     generation evaluated held from the previous row's env steps (0 for the first) to its own.
     """
     if curves.empty:
         return curves
-    start = curves.groupby(["experiment", "seed"], sort=False)["env_steps"].shift(1).fillna(0)
-    return curves.assign(env_steps=start)
+    start = curves.groupby(["experiment", "seed"], sort=False)[x].shift(1).fillna(0)
+    return curves.assign(**{x: start})
 
 
 def tree_growth(data: FigureData, slug: str | None, options: FigureOptions):
-    """Tree size against env steps: each run thin, the median per group bold, growths ticked."""
+    """Tree size against env steps (training + validation): each run thin, the median per
+    group bold, growths ticked."""
     s = data.env(slug)
     s = s[s["label"].astype(str).str.startswith("tree/")]
     c = data.curves[(data.curves["slug"] == slug) & data.curves["label"].astype(str).str.startswith("tree/")]
@@ -130,10 +150,10 @@ def _sizes(
         empty(ax, "no tree runs yet")
     else:
         for (key, _, _), run in c.groupby([group, "experiment", "seed"], sort=True):
-            ax.step(run["env_steps"], run["n_nodes"], where="post", color=colors[key], alpha=0.45, linewidth=0.9)
+            ax.step(run[STEPS], run["n_nodes"], where="post", color=colors[key], alpha=0.45, linewidth=0.9)
             grown = run[run["n_nodes"].diff() > 0]
             ax.plot(
-                grown["env_steps"],
+                grown[STEPS],
                 grown["n_nodes"],
                 "|",
                 color=colors[key],

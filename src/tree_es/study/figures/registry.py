@@ -19,7 +19,7 @@ from typing import Any, Literal
 from .. import style
 from .across import across_envs
 from .common import FigureData, FigureOptions, save
-from .curves import growth_variants, learning_curves, tree_growth
+from .curves import growth_variants, learning_curves, learning_curves_wall, tree_growth
 from .scores import improvement, iqm_ci, score_boxes, solved_fraction, sweep
 from .tree import best_tree
 
@@ -66,6 +66,15 @@ class FigureKind:
 _STOPPED = (
     "A run that stopped before the longest one (solved, or out of budget) is carried forward flat at its last value."
 )
+_STEPS = (
+    "Environment steps count training and validation: each run's validation steps (its recorded total) are "
+    "placed on the generations that validated, in proportion to the candidates each scored, which is exact "
+    "where every validation episode has the same length."
+)
+_WALL = (
+    "Wall-clock time is each run's own, as its log records it at the end of every generation (training and "
+    "validation, summed over resumptions), on the machine and with the workers it ran with."
+)
 
 FIGURES: dict[str, FigureKind] = {
     k.name: k
@@ -74,17 +83,37 @@ FIGURES: dict[str, FigureKind] = {
             "curves",
             learning_curves,
             curves=True,
-            caption="Learning curves against environment steps: the best training return so far (left; "
-            "the best of each generation's means over a few episodes, so optimistic) and the incumbent's "
-            "mean return on the fixed validation episodes (right); the interquartile mean over seeds with "
-            r"its \ConfidencePct{} bootstrap confidence band; the dashed line is the solve threshold. " + _STOPPED,
-            report="Learning curves on {env} against environment steps. Left: the best training return "
-            "found so far (the best of each generation's means over a few training episodes, so it runs "
-            "ahead of what the policy returns). Right: the incumbent's mean return on the fixed validation "
-            "episodes. Each run is carried forward on a common grid of environment steps; the line is the "
-            "interquartile mean (IQM) over seeds, the band its percentile bootstrap confidence interval, "
-            "the dashed line the solve threshold. " + _STOPPED + " Missing runs, if any, are named under "
-            "the figure.",
+            caption="Learning curves against environment steps (training plus validation): the best training "
+            "return so far (left; the best of each generation's means over a few episodes, so optimistic) and "
+            "the incumbent's mean return on the fixed validation episodes (right); the interquartile mean over "
+            r"seeds with its \ConfidencePct{} bootstrap confidence band; the dashed line is the solve threshold. "
+            + _STOPPED
+            + " "
+            + _STEPS,
+            report="Learning curves on {env} against environment steps, training plus validation. Left: the "
+            "best training return found so far (the best of each generation's means over a few training "
+            "episodes, so it runs ahead of what the policy returns). Right: the incumbent's mean return on "
+            "the fixed validation episodes. Each run is carried forward on a common grid of environment "
+            "steps; the line is the interquartile mean (IQM) over seeds, the band its percentile bootstrap "
+            "confidence interval, the dashed line the solve threshold. " + _STOPPED + " " + _STEPS + " Missing "
+            "runs, if any, are named under the figure.",
+        ),
+        FigureKind(
+            "curves_wall",
+            learning_curves_wall,
+            curves=True,
+            caption="Learning curves against wall-clock time: the best training return so far (left) and the "
+            "incumbent's mean return on the fixed validation episodes (right), as in the learning curves "
+            r"against steps; the interquartile mean over seeds with its \ConfidencePct{} bootstrap confidence "
+            "band; the dashed line is the solve threshold. " + _STOPPED + " " + _WALL,
+            report="Learning curves on {env} against wall-clock time. Left: the best training return found so "
+            "far; right: the incumbent's mean return on the fixed validation episodes. Each run is carried "
+            "forward on a common grid of seconds; the line is the interquartile mean (IQM) over seeds, the "
+            "band its percentile bootstrap confidence interval, the dashed line the solve threshold. "
+            + _STOPPED
+            + " "
+            + _WALL
+            + " Missing runs, if any, are named under the figure.",
         ),
         FigureKind(
             "scores",
@@ -109,9 +138,10 @@ FIGURES: dict[str, FigureKind] = {
             tree_growth,
             needs="trees",
             curves=True,
-            caption="Size of the trees (nodes) against environment steps, median over seeds; ticks "
-            "mark growths, the dotted line the node limit.",
-            report="Tree size on {env}: nodes of the current tree against environment steps, each run a thin "
+            caption="Size of the trees (nodes) against environment steps (training plus validation), median "
+            "over seeds; ticks mark growths, the dotted line the node limit.",
+            report="Tree size on {env}: nodes of the current tree against environment steps (training plus "
+            "validation), each run a thin "
             "line with a tick where the tree grew (thesis Algorithm 3, on stagnation), the bold line the "
             "median over seeds; the dotted line is max_nodes.",
         ),
@@ -120,10 +150,12 @@ FIGURES: dict[str, FigureKind] = {
             growth_variants,
             needs="growth",
             curves=True,
-            caption="The growth comparison: size of the trees (nodes) against environment steps for each "
+            caption="The growth comparison: size of the trees (nodes) against environment steps (training "
+            "plus validation) for each "
             "growth variant and the main tree row of its model, each run a thin line ticked where it grew, "
             "the median over seeds bold; the dotted line is the node limit.",
-            report="Growth comparison on {env}: nodes of the current tree against environment steps for each "
+            report="Growth comparison on {env}: nodes of the current tree against environment steps (training "
+            "plus validation) for each "
             "growth variant of the table (rows with role growth: the thesis's rule, fixed depth, warm "
             "restarts, ...) and the main tree row of the same model, at the same budget. Thin lines are "
             "runs, ticks their growths, bold lines the median over seeds; the dotted line is max_nodes.",
