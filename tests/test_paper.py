@@ -53,9 +53,12 @@ def _run(experiment, env, label, seed, test_mean, solved, steps_to_solve=math.na
         solved=solved,
         solve_threshold=475.0 if env == "CartPole-v1" else math.nan,
         env_steps=100_000 + seed,
+        val_env_steps=20_000,
+        train_val_env_steps=120_000 + seed,
         wall_s=600.0 if env == "CartPole-v1" else 900.0,
         workers=2,
         steps_to_solve=steps_to_solve,
+        train_val_steps_to_solve=steps_to_solve + 5_000,
         wall_to_solve=120.0 if solved else math.nan,
         n_nodes=3 if model == "tree" else math.nan,
         n_nodes_pruned=1 if model == "tree" else math.nan,
@@ -168,6 +171,10 @@ def test_global_macros(numbers):
     # 9 CartPole runs of 600 s and 4 Pendulum runs of 900 s: 9000 s; two workers each.
     assert numbers["TotalRunHours"] == "2.5"
     assert numbers["TotalCpuHours"] == "5.0"
+    # 13 runs of 100 000 + seed training steps (seeds sum to 11) and 20 000 validation steps each
+    assert numbers["TotalTrainEnvSteps"] == "1.30 million" and numbers["TotalValEnvSteps"] == r"260\,000"
+    assert numbers["TotalEnvSteps"] == "1.56 million"  # training + validation
+    assert numbers["FlatSharePct"] == r"5\%"
     assert numbers["HardwareCores"] == "2"
     assert numbers["HardwareCpu"] == "Test CPU @ 1.00GHz"
     assert numbers["VersionGymnasium"] == "1.4.0"
@@ -188,7 +195,14 @@ def test_env_and_label_macros(numbers):
     assert numbers["SolvedPctCartPoleVOneTreeLinear"] == r"67\%"
     assert numbers["SolvedPctCartPoleVOneMlp"] == r"0\%"
     assert numbers["MedianTestCartPoleVOneTreeLinear"] == "480.0"
-    assert numbers["MedianStepsToSolveCartPoleVOneTreeLinear"] == r"20\,000"
+    # training + validation (10 000 + 5 000 and 30 000 + 5 000), the training part apart
+    assert numbers["MedianStepsToSolveCartPoleVOneTreeLinear"] == r"25\,000"
+    assert numbers["MedianTrainStepsToSolveCartPoleVOneTreeLinear"] == r"20\,000"
+    assert numbers["MedianEnvStepsCartPoleVOneTreeLinear"] == r"120\,001"
+    assert numbers["MedianTrainEnvStepsCartPoleVOneTreeLinear"] == r"100\,001"
+    assert numbers["MedianValEnvStepsCartPoleVOne"] == r"20\,000"
+    assert numbers["CurvesAtEndCartPoleVOne"] == ""  # no curves given: nothing said
+    assert numbers["CurveStateCartPoleVOneMlp"] == latex.MISSING
     assert numbers["MedianStepsToSolveCartPoleVOneMlp"] == latex.MISSING
     assert numbers["MedianNodesCartPoleVOneTreeLinear"] == "3"
     assert numbers["MedianNodesPrunedCartPoleVOneTreeLinear"] == "1"
@@ -442,6 +456,84 @@ def test_build_names_the_packages_when_latex_is_missing(tmp_path, monkeypatch):
         build.LatexMissing, match="apt-get install -y --no-install-recommends latexmk texlive-latex-recommended"
     ):
         build.build_pdf(tmp_path / "thesis.tex")
+
+
+def hand_curves() -> pd.DataFrame:
+    """Pendulum's curves.csv rows: tree/linear still climbing at the end, linear flat from 40 steps."""
+    rows = []
+    runs = {
+        ("pd_tree", "tree/linear", 0): ([20, 60, 80, 100], [-1000.0, -600.0, -400.0, -200.0]),
+        ("pd_tree", "tree/linear", 1): ([20, 60, 80, 100], [-1000.0, -700.0, -500.0, -300.0]),
+        ("pd_lin", "linear", 0): ([20, 40], [-1300.0, -1200.0]),
+        ("pd_lin", "linear", 1): ([20, 40], [-1300.0, -1200.0]),
+    }
+    for (experiment, label, seed), (x, y) in runs.items():
+        for steps, value in zip(x, y):
+            rows.append(
+                dict(
+                    experiment=experiment,
+                    env="Pendulum-v1",
+                    slug="Pendulum-v1",
+                    label=label,
+                    seed=seed,
+                    role="model",
+                    train_val_env_steps=steps,
+                    incumbent_val=value,
+                )
+            )
+    return pd.DataFrame(rows)
+
+
+RISING_SENTENCE = (
+    r"At the end of the budget, the validation curve of \textsf{tree/linear} was still rising (IQM +200.0 "
+    r"over the last fifth of the environment steps, after +200.0 over the fifth before), and that of "
+    r"\textsf{linear} had flattened (IQM 0.0 over the last fifth of the environment steps); a larger "
+    r"budget might still raise the scores of \textsf{tree/linear}."
+)
+
+
+def test_the_chapter_says_which_curves_were_still_rising(summary_csv, tmp_path):
+    curves_csv = tmp_path / "curves.csv"
+    hand_curves().to_csv(curves_csv, index=False)
+    out = tmp_path / "numbers.tex"
+    m = macros.write_numbers(summary_csv, out, HARDWARE, SOFTWARE, reps=50, facts=FACTS, curves_csv=curves_csv)
+    # at 60, 80 and 100 steps tree/linear's runs hold -600/-700, -400/-500, -200/-300: IQM -650, -450, -250
+    assert m["CurveGainLastFifthPendulumVOneTreeLinear"] == "+200.0"
+    assert m["CurveGainFifthBeforePendulumVOneTreeLinear"] == "+200.0"
+    assert m["CurveStatePendulumVOneTreeLinear"] == "still rising"
+    assert (m["CurveGainLastFifthPendulumVOneLinear"], m["CurveStatePendulumVOneLinear"]) == ("0.0", "flattened")
+    assert m["CurvesAtEndPendulumVOne"] == RISING_SENTENCE
+    assert m["CurvesAtEndCartPoleVOne"] == ""  # no curves of it in the file
+    assert "\\newcommand{\\CurvesAtEndPendulumVOne}{At the end of the budget" in out.read_text()
+    sections_tex = tmp_path / "sections.tex"
+    sections.write_sections(summary_csv, sections_tex, [], [], tmp_path, facts=FACTS)
+    text = sections_tex.read_text()
+    assert r"\CurvesAtEndPendulumVOne" in text and r"\CurvesAtEndCartPoleVOne" in text
+    assert r"A run took a median of \MedianEnvStepsPendulumVOne{} environment steps, training and validation" in text
+
+
+def test_curves_at_end_words_follow_the_verdicts():
+    assert prose.curves_at_end([]) == ""
+    both = prose.curves_at_end([("tree/linear", "+12.5", "+20.0", True), ("mlp", "+3.0", "+4.0", True)])
+    assert both == (
+        r"At the end of the budget, the validation curves of \textsf{tree/linear} and \textsf{mlp} were still "
+        r"rising (IQM +12.5 and +3.0 over the last fifth of the environment steps, after +20.0 and +4.0 over "
+        r"the fifth before); a larger budget might still raise their scores."
+    )
+    flat = prose.curves_at_end([("mlp", "0.0", "+1.0", False)])
+    assert flat == (
+        r"At the end of the budget, the validation curve of \textsf{mlp} had flattened (IQM 0.0 over the last "
+        r"fifth of the environment steps)."
+    )
+
+
+def test_the_setup_states_the_validation_steps_beside_the_budget(summary_csv, tmp_path):
+    out = tmp_path / "setup.tex"
+    sections.write_setup(summary_csv, out, facts=FACTS)
+    assert (
+        r"a budget of \BudgetCartPoleVOne{} training environment steps per run, validation taking a median of "
+        r"\MedianValEnvStepsCartPoleVOne{} more" in out.read_text()
+    )
 
 
 def test_every_macro_thesis_tex_uses_is_written(numbers):

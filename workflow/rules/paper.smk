@@ -24,6 +24,7 @@ localrules:
 rule numbers:
     input:
         summary="results/summary.csv",
+        curves="results/curves.csv",
     output:
         "paper/generated/numbers.tex",
     log:

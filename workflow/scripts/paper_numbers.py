@@ -1,4 +1,4 @@
-"""Snakemake script of rule numbers: tree_es.study.paper.numbers.write_numbers on the summary."""
+"""Snakemake script of rule numbers: tree_es.study.paper.numbers.write_numbers on the summary and curves."""
 
 import contextlib
 
@@ -11,5 +11,6 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         reps=snakemake.params.reps,
         alpha=snakemake.params.alpha,
         seed=snakemake.params.seed,
+        curves_csv=snakemake.input.curves,
     )
     print(f"{len(numbers)} macros written to {snakemake.output[0]}")

@@ -4,9 +4,9 @@ One place for what the tables (tree_es.study.tables) and the chapter's macros an
 (tree_es.study.paper) write into .tex files. Every piece of user text (environment ids and
 keyword arguments, labels, experiment names, config values) goes through `tex_escape`.
 
-Two families of number formats: the prose's (`fmt_number`, `fmt_int`, `fmt_steps`, ...;
-a missing number is ``n/a``) and the tables' compact cells (`cell_number`, `cell_steps`,
-`cell_wall`; a missing number is ``--``).
+Two families of number formats: the prose's (`fmt_number`, `fmt_signed` for changes,
+`fmt_int`, `fmt_steps`, ...; a missing number is ``n/a``) and the tables' compact cells
+(`cell_number`, `cell_steps`, `cell_wall`; a missing number is ``--``).
 
 Macro names are letters only (TeX control words cannot hold digits or dashes), built from
 three parts, quantity first: ``\\SolvedPct`` + environment + label, e.g.
@@ -86,6 +86,12 @@ def fmt_number(x: Any, digits: int = 1) -> str:
     if text.startswith("-") and float(text) == 0:
         text = text[1:]
     return text.replace("-", r"\ensuremath{-}")
+
+
+def fmt_signed(x: Any, digits: int = 1) -> str:
+    """A change with its sign: +12.3, \\ensuremath{-}0.5, 0.0; NaN -> n/a."""
+    text = fmt_number(x, digits)
+    return text if text == MISSING or text.startswith("\\") or float(text) == 0 else "+" + text
 
 
 def fmt_int(n: Any) -> str:

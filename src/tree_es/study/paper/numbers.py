@@ -5,9 +5,12 @@
 (`global_macros`), the configuration in force (`config_macros`), per environment
 (`env_macros`) and per model label on it (`label_macros`), the statistics
 (`stats_macros`, from tree_es.study.stats), the reading across environments
-(`across_macros`) and how often trees grew (`growth_macros`). Every macro but the growth
-comparison's reads the role model rows only (tree_es.study.aggregate.main_runs). Macro names are built by tree_es.study.latex (see its docstring and
-docs/paper.md).
+(`across_macros`), how often trees grew (`growth_macros`) and, from results/curves.csv,
+whether the learning curves had flattened (`curve_macros`). Every count of env steps is
+training plus validation (tree_es.study.budget), with the parts in macros of their own. Every
+macro but the growth comparison's reads the role model rows only
+(tree_es.study.aggregate.main_runs). Macro names are built by tree_es.study.latex (see its
+docstring and docs/paper.md).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from ...experiments import env_display
-from .. import growth, significance, stats
+from .. import budget, growth, significance, stats
 from ..aggregate import GROWTH_ROLE, TREE_PREFIX, best_run, growth_runs, main_runs, shown_run
 from ..latex import (
     MISSING,
@@ -28,6 +31,7 @@ from ..latex import (
     fmt_number,
     fmt_percent,
     fmt_seeds,
+    fmt_signed,
     fmt_steps,
     isnan,
     join,
@@ -85,6 +89,12 @@ def _trees(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[frame["label"].str.startswith(TREE_PREFIX)]
 
 
+def _total(x: pd.Series) -> float:
+    """The sum of a column, NaN when any run lacks its number (an unknown part is no zero)."""
+    x = _numeric(x)
+    return float(x.sum()) if len(x) and x.notna().all() else math.nan
+
+
 def global_macros(frame: pd.DataFrame, hardware: Mapping[str, str], software: Mapping[str, str]) -> Macros:
     """Counts and totals over all runs, the machine and the package versions."""
     workers = _numeric(column(frame, "workers")).fillna(1).clip(lower=1)
@@ -98,7 +108,9 @@ def global_macros(frame: pd.DataFrame, hardware: Mapping[str, str], software: Ma
         "NumSeeds": str(frame["seed"].nunique()),
         "SeedRange": fmt_seeds(frame["seed"]),
         "NumSolved": str(int(frame["solved"].sum())),
-        "TotalEnvSteps": fmt_steps(_numeric(frame["env_steps"]).sum()),
+        "TotalEnvSteps": fmt_steps(_total(column(frame, budget.STEPS))),
+        "TotalTrainEnvSteps": fmt_steps(_total(frame["env_steps"])),
+        "TotalValEnvSteps": fmt_steps(_total(column(frame, "val_env_steps"))),
         "TotalRunHours": fmt_number(wall.sum() / 3600, 1),
         "TotalCpuHours": fmt_number((wall * workers).sum() / 3600, 1),
         "MedianRunMinutes": fmt_number(median(wall) / 60, 1),
@@ -148,6 +160,8 @@ def env_macros(e: str, group: pd.DataFrame, facts: EnvFacts) -> Macros:
         f"Solved{e}": str(int(group["solved"].sum())),
         f"SolveThreshold{e}": fmt_number(median(column(group, "solve_threshold")), 0),
         f"Budget{e}": fmt_steps(median(column(group, "max_env_steps"))),
+        f"MedianValEnvSteps{e}": fmt_steps(median(column(group, "val_env_steps"))),
+        f"MedianEnvSteps{e}": fmt_steps(median(column(group, budget.STEPS))),
         f"BestTest{e}": fmt_number(best["test_mean"] if best is not None else math.nan, 1),
         f"BestTestLabel{e}": textsf(best["label"]) if best is not None else MISSING,
         f"BestTestSeed{e}": str(int(best["seed"])) if best is not None else MISSING,
@@ -179,9 +193,12 @@ def label_macros(el: str, g: pd.DataFrame, row: pd.Series) -> Macros:
         f"IqmLo{el}": fmt_number(row["iqm_lo"], 1),
         f"IqmHi{el}": fmt_number(row["iqm_hi"], 1),
         f"BestTest{el}": fmt_number(scores.max(), 1),
-        f"MedianStepsToSolve{el}": fmt_steps(median(column(g, "steps_to_solve")[solved.values])),
+        f"MedianStepsToSolve{el}": fmt_steps(median(column(g, budget.STEPS_TO_SOLVE)[solved.values])),
+        f"MedianTrainStepsToSolve{el}": fmt_steps(median(column(g, "steps_to_solve")[solved.values])),
         f"MedianMinutesToSolve{el}": fmt_number(median(column(g, "wall_to_solve")[solved.values]) / 60, 1),
-        f"MedianEnvSteps{el}": fmt_steps(median(g["env_steps"])),
+        f"MedianEnvSteps{el}": fmt_steps(median(column(g, budget.STEPS))),
+        f"MedianTrainEnvSteps{el}": fmt_steps(median(g["env_steps"])),
+        f"MedianValEnvSteps{el}": fmt_steps(median(column(g, "val_env_steps"))),
         f"MedianGenerations{el}": fmt_int(median(column(g, "generations"))),
         f"MedianNodes{el}": fmt_number(median(column(g, "n_nodes")), 0),
         f"MedianNodesPruned{el}": fmt_number(median(column(g, "n_nodes_pruned")), 0),
@@ -353,6 +370,38 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
     return m
 
 
+def curve_macros(frame: pd.DataFrame, curves: pd.DataFrame | None) -> Macros:
+    """Per environment, whether each model's validation curve had flattened at the end of the
+    budget (tree_es.study.budget.late_gains over its runs' curves.csv rows, pooled by label):
+    ``\\CurveGainLastFifth`` and ``\\CurveGainFifthBefore`` + env + label (the IQM's change),
+    ``\\CurveState`` + env + label (still rising, flattened) and the sentence ``\\CurvesAtEnd``
+    + env. Without curves the sentences are empty and the numbers n/a."""
+    m: Macros = {"FlatSharePct": fmt_percent(budget.FLAT_SHARE)}
+    runs = main_runs(curves) if curves is not None else None
+    for env in envs_in_order(frame):
+        group = frame[frame["env_key"] == env]
+        e, slug = group["env_id"].iloc[0], group["slug"].iloc[0]
+        labels = labels_in_order(group["label"])
+        gains = pd.DataFrame(columns=["label", *budget.LATE_COLUMNS])
+        if runs is not None:
+            c = runs[(runs["slug"] == slug) & runs["label"].isin(labels)]
+            gains = budget.late_gains(c, "label")
+        said = []
+        for label in labels:
+            row = gains[gains["label"] == label]
+            el = e + label_macro(label)
+            gain = float(row["gain"].iloc[0]) if len(row) else math.nan
+            before = float(row["gain_before"].iloc[0]) if len(row) else math.nan
+            state = MISSING if isnan(gain) else ("still rising" if bool(row["rising"].iloc[0]) else "flattened")
+            m[f"CurveGainLastFifth{el}"] = fmt_signed(gain)
+            m[f"CurveGainFifthBefore{el}"] = fmt_signed(before)
+            m[f"CurveState{el}"] = state
+            if not isnan(gain):
+                said.append((label, fmt_signed(gain), fmt_signed(before), state == "still rising"))
+        m[f"CurvesAtEnd{e}"] = prose.curves_at_end(said)
+    return m
+
+
 def compute_numbers(
     summary: pd.DataFrame,
     hardware: Mapping[str, str] | None = None,
@@ -361,8 +410,10 @@ def compute_numbers(
     reps: int = 2000,
     alpha: float = 0.05,
     seed: int = 0,
+    curves: pd.DataFrame | None = None,
 ) -> Macros:
-    """Macro name (without backslash) -> LaTeX text, for every number the chapter uses."""
+    """Macro name (without backslash) -> LaTeX text, for every number the chapter uses
+    (`curves`: results/curves.csv, for `curve_macros`)."""
     everything = load_summary(summary)
     frame = main_runs(everything)
     used = runs_setup(everything)  # the machines the runs trained on, not the one running this
@@ -396,6 +447,7 @@ def compute_numbers(
         m.update(more)
     m.update(across_macros(frame, discrete, verdicts))
     m.update(growth_macros(everything))
+    m.update(curve_macros(frame, curves))
     return m
 
 
@@ -413,9 +465,12 @@ def write_numbers(
     alpha: float = 0.05,
     seed: int = 0,
     facts: Mapping[str, EnvFacts] | None = None,
+    curves_csv: str | Path | None = None,
 ) -> Macros:
-    """Write paper/generated/numbers.tex (one \\newcommand per number) and return the macros."""
-    numbers = compute_numbers(pd.read_csv(summary_csv), hardware, software, facts, reps, alpha, seed)
+    """Write paper/generated/numbers.tex (one \\newcommand per number) and return the macros;
+    without `curves_csv` the curves' sentences are empty."""
+    curves = pd.read_csv(curves_csv) if curves_csv else None
+    numbers = compute_numbers(pd.read_csv(summary_csv), hardware, software, facts, reps, alpha, seed, curves)
     out = Path(out_tex)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(format_macros(numbers, Path(summary_csv).as_posix()))

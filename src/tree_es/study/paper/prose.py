@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 import pandas as pd
 
 from ...config import TrainConfig
+from .. import budget
 from ..aggregate import TREE_PREFIX
 from ..latex import MISSING, fmt_int, fmt_steps, isnan, join, label_macro, tex_escape, textsf, texttt
 from .data import as_bool, column, labels_in_order, median
@@ -267,8 +268,11 @@ def label_sentence(e: str, label: str, g: pd.DataFrame, has_threshold: bool) -> 
             text += rf" (\MedianNodesPruned{el} once unvisited branches are pruned)"
         if "depth" in g.columns:
             text += rf" and a median depth of \MedianDepth{el}"
-    if has_threshold and g["solved"].any() and "steps_to_solve" in g.columns:
-        text += rf"; the solved runs needed a median of \MedianStepsToSolve{el} environment steps"
+    if has_threshold and g["solved"].any() and budget.STEPS_TO_SOLVE in g.columns:
+        text += (
+            rf"; the solved runs needed a median of \MedianStepsToSolve{el} environment steps, "
+            "training and validation together"
+        )
     return text + "."
 
 
@@ -276,7 +280,8 @@ def env_sentences(e: str, group: pd.DataFrame, discrete: bool) -> list[str]:
     """The prose of one env's results section, every number a macro of numbers.tex.
 
     The data decide which sentences are said (a threshold, solved runs, trees and baselines
-    to compare); the numbers in them are always macros.
+    to compare, steps counted with validation); the numbers in them are always macros. The
+    last, ``\\CurvesAtEnd`` + env, says whether the learning curves had flattened.
     """
     labels = labels_in_order(group["label"])
     has_threshold = not isnan(median(column(group, "solve_threshold")))
@@ -290,6 +295,13 @@ def env_sentences(e: str, group: pd.DataFrame, discrete: bool) -> list[str]:
         rf"in total{solved} The best run, a \BestTestLabel{e} model with seed \BestTestSeed{e}, scored "
         rf"\BestTest{e} on average over the held-out test episodes."
     )
+    if pd.to_numeric(column(group, budget.STEPS), errors="coerce").notna().any():
+        limit = median(column(group, "max_env_steps"))
+        head += (
+            rf" A run took a median of \MedianEnvSteps{e} environment steps, training and validation "
+            rf"together (validation alone a median of \MedianValEnvSteps{e})"
+            + (rf", for a training budget of \Budget{e}." if not isnan(limit) and limit > 0 else ".")
+        )
     out = [head] + [label_sentence(e, label, group[group["label"] == label], has_threshold) for label in labels]
     if any(lab.startswith(TREE_PREFIX) for lab in labels) and any(lab in BASELINES for lab in labels):
         out.append(rf"Over seeds, \Comparison{e}. \MissingBaselines{e}")
@@ -299,6 +311,7 @@ def env_sentences(e: str, group: pd.DataFrame, discrete: bool) -> list[str]:
             r"weights pick the same action; \textsf{tree/perceptron} and \textsf{tree/linear} "
             rf"ended identical in \PerceptronSameAsLinear{e} of \PerceptronLinearPairs{e} seeds."
         )
+    out.append(rf"\CurvesAtEnd{e}")
     return out
 
 
@@ -337,3 +350,40 @@ def growth_comparison_sentence(e: str, slug: str, figure: bool) -> str:
     if not figure:
         text += " No run of the comparison grew, so its growth figure is left out."
     return text
+
+
+def curves_at_end(curves: Sequence[tuple[str, str, str, bool]]) -> str:
+    """Whether each model's validation curve was still rising when the budget ran out, as one
+    sentence; empty when there are no curves.
+
+    `curves` holds (label, gain over the last fifth of the steps, gain over the fifth
+    before, still rising) per model, the gains formatted already, from
+    tree_es.study.budget.late_gains.
+    """
+    if not curves:
+        return ""
+
+    def part(rows: Sequence[tuple[str, str, str, bool]], first: bool) -> str:
+        one = len(rows) == 1
+        noun = ("the validation curve of " if one else "the validation curves of ") if first else ""
+        noun = noun or ("that of " if one else "those of ")
+        names = join([textsf(label) for label, *_ in rows])
+        gains = join([gain for _, gain, _, _ in rows])
+        if rows[0][3]:
+            before = join([b for _, _, b, _ in rows])
+            verb = "was" if one else "were"
+            return (
+                f"{noun}{names} {verb} still rising (IQM {gains} over the last fifth of the environment "
+                f"steps, after {before} over the fifth before)"
+            )
+        return f"{noun}{names} had flattened (IQM {gains} over the last fifth of the environment steps)"
+
+    rising = [c for c in curves if c[3]]
+    flat = [c for c in curves if not c[3]]
+    groups = [rows for rows in (rising, flat) if rows]
+    text = "At the end of the budget, " + ", and ".join(part(rows, i == 0) for i, rows in enumerate(groups))
+    if rising:
+        whose = ("its" if len(rising) == 1 else "their") if not flat else "the"
+        of = f" of {join([textsf(c[0]) for c in rising])}" if flat else ""
+        text += f"; a larger budget might still raise {whose} scores{of}"
+    return text + "."

@@ -232,6 +232,13 @@ def _space(e: str, facts: EnvFacts) -> str:
     return "spaces as registered in Gymnasium"
 
 
+def _validation(e: str, group: pd.DataFrame) -> str:
+    """The validation steps on top of the training budget, when the runs record them."""
+    if pd.to_numeric(column(group, "val_env_steps"), errors="coerce").notna().any():
+        return rf", validation taking a median of \MedianValEnvSteps{e} more"
+    return ""
+
+
 def write_setup(summary_csv: str | Path, out_tex: str | Path, facts: Mapping[str, EnvFacts] | None = None) -> None:
     """Write paper/generated/setup_envs.tex: an itemised list of the environments run."""
     frame = main_runs(load_summary(pd.read_csv(summary_csv)))
@@ -250,7 +257,7 @@ def write_setup(summary_csv: str | Path, out_tex: str | Path, facts: Mapping[str
         lines.append(
             brace_macros(
                 rf"\item \EnvName{e}: {_space(e, _facts(facts, env, group))}; {solved}; a budget of \Budget{e} "
-                rf"environment steps per run; models {labels}; seeds \Seeds{e}."
+                rf"training environment steps per run{_validation(e, group)}; models {labels}; seeds \Seeds{e}."
             )
         )
     lines.append(r"\end{itemize}")
