@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -54,3 +55,19 @@ def test_single_tree_compile(tree3: Tree) -> None:
     c = compile_tree(tree3)
     for x in ([1.0, 1.0], [1.0, -1.0], [0.0, 0.0]):
         np.testing.assert_array_equal(c.forward(np.array([x]))[0], tree3.activate(np.array(x)))
+
+
+# ---- the layout's arrays, the weight check, float outputs (mutation survivors, issue 16) ---------
+def test_layout_of_the_hand_tree(tree3: Tree) -> None:
+    layout = TreeLayout.of(tree3)  # pre-order: root, inner, A, B, C
+    assert (layout.left, layout.right) == ((1, 2, -1, -1, -1), (4, 3, -1, -1, -1))
+    assert (layout.offsets, layout.n_weights, layout.depth, layout.n_nodes) == ((0, 3, 6, 8, 10), 12, 2, 5)
+
+
+def test_batched_tree_checks_the_weight_count_and_computes_in_float64(tree3: Tree) -> None:
+    layout = TreeLayout.of(tree3)
+    with pytest.raises(ValueError, match=r"^layout needs 12 weights, got 3$"):
+        BatchedTree(layout, np.zeros((2, 3)))
+    ints = np.array([1, 0, 0, 0, 1, 0, 7, 8, 9, 10, 11, 12])  # integer weights, constant leaves
+    out = BatchedTree(layout, ints).forward(np.array([[1.0, 1.0]]))
+    assert out.dtype == np.float64 and out.tolist() == [[7.0, 8.0]]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -64,3 +65,23 @@ def test_round_trip_and_copy(name: str) -> None:
     assert not np.shares_memory(c.weights, f.weights)  # a copy is independent
     assert c.activations == 0 and f.activations == 1  # with a fresh count
     assert f.input_range == (-math.inf, math.inf)
+
+
+# ---- size bounds, copies keep the input range, no overflow warning (mutation survivors) ----------
+def test_sizes_zero_inputs_allowed_negative_inputs_or_no_outputs_refused() -> None:
+    assert Constant(0, 1).n_weights == 1 and Linear(0, 1).n_weights == 1  # a bias only
+    np.testing.assert_array_equal(Linear(0, 1, np.array([2.5]))(np.zeros(0)), [2.5])
+    for n_in, n_out in ((-1, 1), (2, 0)):
+        with pytest.raises(ValueError, match=r"^linear: need n_inputs >= 0 and n_outputs >= 1$"):
+            Linear(n_in, n_out)
+
+
+def test_copy_keeps_the_input_range() -> None:
+    f = Linear(2, 1, np.array([1.0, 2.0, 3.0]), input_range=(-1, 2))
+    assert f.copy().input_range == (-1.0, 2.0)
+
+
+def test_sigmoid_saturates_without_an_overflow_warning() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(sigmoid(np.array([-1000.0, 1000.0])), [0.0, 1.0])

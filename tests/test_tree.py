@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tree_es.functions import FUNCTIONS
-from tree_es.tree import Tree, TreeFormatError, prune_unvisited
+from tree_es.functions import FUNCTIONS, Constant, Linear
+from tree_es.tree import Node, Tree, TreeFormatError, prune_unvisited
 
 
 @pytest.mark.parametrize(
@@ -143,3 +144,116 @@ def test_prune_unvisited_keeps_outputs_on_visited_inputs() -> None:
     )
     for x in xs:
         np.testing.assert_array_equal(pruned.activate(x), tree.activate(x))
+
+
+# ---- defaults, random walks, messages of check and from_dict (mutation survivors, issue 16) ------
+def test_complete_and_add_node_draw_weights_from_plus_minus_0_1_by_default() -> None:
+    tree = Tree.complete(1, 2, 1, "constant", np.random.default_rng(0))  # pre-order: split (3), leaf, leaf
+    np.testing.assert_array_equal(tree.get_weights(), np.random.default_rng(0).uniform(-0.1, 0.1, 5))
+    single = Tree.complete(0, 2, 1, "constant", np.random.default_rng(0))
+    single.add_node(np.random.default_rng(7))  # a single leaf: no walk, the new root draws first
+    np.testing.assert_array_equal(single.root.fn.weights, np.random.default_rng(7).uniform(-0.1, 0.1, 3))
+    assert single.root.fn.weights.tolist() == [0.025019093320933383, 0.07944276019391511, 0.05513713804903872]
+
+
+def test_random_leaf_goes_left_below_one_half() -> None:
+    tree = Tree.complete(2, 1, 1, "constant", np.random.default_rng(5), 1.0)
+    leaves = tree.leaves()
+    rng = np.random.default_rng(1)
+    picked = [leaves.index(tree.random_leaf(rng)) for _ in range(12)]
+    draws = np.random.default_rng(1).random(24).reshape(12, 2)
+    assert picked == [2 * (a >= 0.5) + (b >= 0.5) for a, b in draws]  # leaves 0..3 = LL, LR, RL, RR
+    assert picked == [3, 1, 0, 2, 2, 3, 1, 0, 0, 0, 2, 1]
+
+
+def test_leaf_for_counts_only_when_asked(tree3: Tree) -> None:
+    x = np.array([1.0, 1.0])
+    assert tree3.leaf_for(x) is tree3.root.left.left
+    assert tree3.activation_counts() == [0, 0, 0, 0, 0]
+    assert tree3.leaf_for(x, count=True) is tree3.root.left.left
+    assert tree3.activation_counts() == [1, 1, 0, 0, 0]  # the splits on the path; the leaf is not called
+
+
+def test_add_node_refuses_a_split(tree3: Tree) -> None:
+    with pytest.raises(ValueError, match="^add_node needs a leaf$"):
+        tree3.add_node(np.random.default_rng(0), leaf=tree3.root)
+
+
+def test_set_weights_flattens_its_argument(tree3: Tree) -> None:
+    w = np.arange(12.0)
+    tree3.set_weights(w.reshape(3, 4))
+    np.testing.assert_array_equal(tree3.get_weights(), w)
+
+
+def _broken(tree: Tree, how: str) -> Tree:
+    root, inner = tree.root, tree.root.left
+    if how == "right only":
+        leaf = inner.left
+        leaf.right = Node(Constant(2, 2), leaf)
+    elif how == "no right":
+        inner.right = None
+    elif how == "parent":
+        inner.left.parent = root
+    elif how == "counts":
+        inner.n_weights += 1
+    elif how == "root parent":
+        root.parent = inner
+    return tree
+
+
+@pytest.mark.parametrize(
+    "how, message",
+    [
+        ("right only", "a node has a right child but no left child"),
+        ("no right", "an internal node lacks a right child"),
+        ("parent", "a child's parent pointer is wrong"),
+        ("counts", "subtree counts are out of date"),
+        ("root parent", "the root has a parent"),
+    ],
+)
+def test_check_names_the_inconsistency(tree3: Tree, how: str, message: str) -> None:
+    with pytest.raises(TreeFormatError) as err:
+        _broken(tree3, how).check()
+    assert str(err.value) == message
+
+
+def test_from_dict_keeps_the_leaf_type(tree3: Tree) -> None:
+    back = Tree.from_dict(json.loads(json.dumps(tree3.to_dict())))
+    assert (back.leaf, back.n_inputs, back.n_outputs) == ("constant", 2, 2)
+
+
+def _with(d: dict, path: str, fn: dict) -> dict:
+    bad = json.loads(json.dumps(d))
+    node = bad["root"]
+    for side in path:
+        node = node["left" if side == "L" else "right"]
+    node["fn"] = fn
+    return bad
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda d: [d], "not a tree-es tree (expected format 'tree-es/tree')"),
+        (lambda d: {**d, "format": "other"}, "not a tree-es tree (expected format 'tree-es/tree')"),
+        (lambda d: {k: v for k, v in d.items() if k != "n_inputs"}, "tree header is incomplete: 'n_inputs'"),
+        (lambda d: {**d, "root": None}, "node root:: missing 'fn'"),
+        (lambda d: {**d, "root": {"left": d["root"]["left"]}}, "node root:: missing 'fn'"),
+        (
+            lambda d: _with(d, "L", Linear(2, 2).to_dict()),  # two outputs
+            "node root:L: a split must be linear with 2 inputs and 1 output",
+        ),
+        (
+            lambda d: _with(d, "L", Constant(2, 1).to_dict()),  # one output, but not linear
+            "node root:L: a split must be linear with 2 inputs and 1 output",
+        ),
+        (
+            lambda d: _with(d, "R", Constant(3, 2).to_dict()),  # the outputs fit, the inputs do not
+            "node root:R: leaf has 3 inputs/2 outputs, tree has 2/2",
+        ),
+    ],
+)
+def test_from_dict_names_what_is_wrong(tree3: Tree, change: Callable[[dict], object], message: str) -> None:
+    with pytest.raises(TreeFormatError) as err:
+        Tree.from_dict(change(tree3.to_dict()))  # type: ignore[arg-type]
+    assert str(err.value) == message
