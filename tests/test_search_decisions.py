@@ -772,3 +772,328 @@ def test_training_backend_falls_back_to_gymnasium_only_without_envpool(capsys: p
         assert "envpool is not installed here, training on gymnasium instead" in capsys.readouterr().err
     else:
         assert search.training_backend("envpool") == "envpool"
+
+
+# ---- survivors of the mutation run of 2026-12-17 (issue 16) ------------------------------------
+class Collecting(Scripted):
+    """`Scripted` that records the leaf it is asked to adapt and each call's `collect` flag
+    ("missing" when not passed), and, when asked to collect, reports observation sums: every
+    row (individual, episode) adds (2, -4) to the sum and (1, 20) to the squares."""
+
+    def __init__(self, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.leaves: list[str] = []
+        self.collect: list[Any] = []
+
+    def adapter(self, leaf: str) -> Adapter:
+        self.leaves.append(leaf)
+        return super().adapter(leaf)
+
+    def episodes(self, layout: Any, weights: np.ndarray, seeds: np.ndarray, **kw: Any) -> Episodes:
+        self.collect.append(kw.get("collect", "missing"))
+        ep = super().episodes(layout, weights, seeds, count=kw.get("count", False), step_limit=kw.get("step_limit", 0))
+        if kw.get("collect"):
+            rows = ep.returns.size
+            ep = Episodes(
+                ep.returns,
+                ep.lengths,
+                ep.nonfinite,
+                ep.counts,
+                np.tile([2.0, -4.0], (rows, 1)),
+                np.tile([1.0, 20.0], (rows, 1)),
+            )
+        return ep
+
+
+def rng_state(*entropy: int) -> dict:
+    return np.random.default_rng(np.random.SeedSequence(list(entropy))).bit_generator.state
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"leaf": "perceptron", "init_depth": 2, "init_scale": 5.0},
+        {"model": "mlp", "hidden": (3,), "init_scale": 0.25},
+    ],
+)
+def test_initial_state_builds_the_model_from_the_init_stream_with_the_configs_settings(kw: dict) -> None:
+    from tree_es.models import build_model
+
+    config = TrainConfig(**{**BASE, "seed": 3, **kw})
+    ev = Collecting()
+    state = search._initial_state(config, ev)
+    assert ev.leaves == [config.leaf]  # the adapter of the configured leaf
+    init = np.random.default_rng(np.random.SeedSequence([3, 1, 0]))  # stream "init" = code 1, index 0
+    expected = build_model(
+        config.model,
+        2,
+        2,
+        init,
+        leaf=config.leaf,
+        init_depth=config.init_depth,
+        hidden=config.hidden,
+        init_scale=config.init_scale,
+    )
+    np.testing.assert_array_equal(state.model.get_weights(), expected.get_weights())
+    assert state.model.n_weights == expected.n_weights
+    assert state.growth_rng.bit_generator.state == rng_state(3, 2, 0)  # stream "growth" = code 2
+    assert state.generation == 0 and state.obs_stats is None
+
+
+def test_running_obs_scaling_collects_the_training_observations_and_folds_them_in() -> None:
+    config = TrainConfig(**{**BASE, "obs_scaling": "running"})
+    ev = Collecting()
+    state = search._initial_state(config, ev)
+    assert isinstance(state.obs_stats, search.RunningStats) and state.obs_stats.dim == 2
+    assert state.obs_stats.count == 0.0
+    step(config, ev, state)
+    assert ev.collect == [True, "missing"]  # training collects, validation does not
+    # 4 individuals x 2 episodes of 10 steps; each row adds (2, -4) and (1, 20)
+    assert state.obs_stats.count == 80.0
+    np.testing.assert_array_equal(state.obs_stats.total, [16.0, -32.0])
+    np.testing.assert_array_equal(state.obs_stats.squares, [8.0, 160.0])
+    config = TrainConfig(**BASE)
+    ev = Collecting()
+    state = search._initial_state(config, ev)
+    step(config, ev, state)
+    assert state.obs_stats is None and ev.collect == [False, "missing"]
+
+
+def test_cma_es_prints_nothing(capsys: pytest.CaptureFixture[str]) -> None:
+    config, ev, state = setup()
+    for _ in range(3):
+        step(config, ev, state)
+    assert capsys.readouterr() == ("", "")
+
+
+def test_validation_uses_the_validation_seeds_and_a_tie_keeps_the_shapes_earlier_best() -> None:
+    config, ev, state = setup()
+    n = state.model.n_weights
+    first = candidates(5.0, 1.0, n=n)
+    search._validate(config, ev, state, first)
+    np.testing.assert_array_equal(ev.calls[0][2], search.episode_seeds(0, "validation", 0, config.val_episodes))
+    search._validate(config, ev, state, candidates(-1.0, 5.0, n=n))  # the same 5.0, other weights
+    np.testing.assert_array_equal(state.current_best[0], first[0])
+    assert state.current_best[1] == 5.0
+    np.testing.assert_array_equal(ev.calls[1][2], ev.calls[0][2])
+
+
+def test_solved_exactly_at_the_threshold() -> None:
+    config, ev, state = setup(Scripted(validation=spread_around(200.0, 0.0)), validate_every=1)
+    step(config, ev, state, threshold=200.0)
+    assert state.solved_steps == 80 and state.solved_generation == 1 and state.confidently_solved
+
+
+def test_train_stagnation_needs_more_than_min_delta() -> None:
+    bases = (1.0, 1.5)
+    train = lambda k, W, s: bases[k] - np.arange(4.0)[:, None]  # noqa: E731  best: exactly bases[k]
+    config, ev, state = setup(Scripted(train=train), stagnation="train", min_delta=0.5)
+    step(config, ev, state)
+    assert (state.stall, state.ref_score) == (0, 1.0)
+    step(config, ev, state)  # 1.5 is not more than 1.0 + 0.5
+    assert (state.stall, state.ref_score) == (1, 1.0)
+
+
+def test_validation_stagnation_needs_more_than_min_delta_above_the_reference() -> None:
+    config, ev, state = setup(
+        Scripted(validation=per_call(5.0, 4.5)), stagnation="validation", min_delta=1.0, validate_every=1
+    )
+    step(config, ev, state)
+    assert (state.stall, state.ref_score) == (0, 5.0)
+    step(config, ev, state)  # 4.5 is below the reference: a stall
+    assert (state.stall, state.ref_score) == (1, 5.0)
+
+
+def test_the_generations_best_skips_broken_individuals_wherever_they_are() -> None:
+    scores = np.array([[1.0], [np.nan], [5.0], [2.0]])
+    config, ev, state = setup(Scripted(train=lambda k, W, s: scores))
+    row = step(config, ev, state)
+    assert row["best"] == 5.0
+    np.testing.assert_array_equal(ev.calls[1][1][0], ev.calls[0][1][2])  # individual 2 is validated
+
+
+def test_nonfinite_episodes_add_up_over_generations() -> None:
+    scores = np.array([[np.nan], [1.0], [2.0], [3.0]])
+    config, ev, state = setup(Scripted(train=lambda k, W, s: scores))
+    step(config, ev, state)
+    step(config, ev, state)
+    assert rows(state, "nonfinite") == [2, 2] and state.nonfinite == 4
+
+
+def test_visits_growth_in_the_loop_counts_with_the_evaluator() -> None:
+    config, ev, state = setup(
+        Scripted(counts=[9, 3, 6]), growth="visits", stagnation="train", min_delta=1e9, patience=2
+    )
+    for _ in range(3):
+        step(config, ev, state)
+    assert rows(state, "grew") == [False, False, True]
+    assert [c[3] for c in ev.calls].count(True) == 1  # one counting evaluation, for the growth
+    assert not state.model.tree.root.right.is_leaf and state.model.tree.root.left.is_leaf
+
+
+def test_training_backend_looks_for_envpool_only_when_it_is_asked_for(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    found: dict[str, Any] = {"envpool": None}
+    monkeypatch.setattr(search, "importlib", SimpleNamespace(util=SimpleNamespace(find_spec=found.get)))
+    assert search.training_backend("gymnasium") == "gymnasium"
+    assert capsys.readouterr().err == ""
+    assert search.training_backend("envpool") == "gymnasium"
+    assert capsys.readouterr().err == (
+        "tree-es: envpool is not installed here, training on gymnasium instead "
+        "(the README's locked install has it on Linux x86_64)\n"
+    )
+    found["envpool"] = object()
+    assert search.training_backend("envpool") == "envpool"
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("sm", [SimpleNamespace(), SimpleNamespace(C=np.ones(3)), SimpleNamespace(C=[[1.0]])])
+def test_warm_covariance_is_none_without_a_full_covariance_matrix(sm: SimpleNamespace) -> None:
+    es = SimpleNamespace(sm=sm, sigma=0.5)
+    assert search._warm_covariance(es, np.array([0, 1, -1]), np.array([0, 0, 1])) is None  # type: ignore[arg-type]
+
+
+def test_the_first_signal_sets_the_flag_and_the_second_gives_up() -> None:
+    called: list[bool] = []
+    flag = search._SignalFlag(lambda: called.append(True))
+    try:
+        flag._handle(15, None)
+    except KeyboardInterrupt:  # as a test failure, not as an interrupted pytest
+        pytest.fail("the first signal gave up at once")
+    assert flag.signum == 15 and called == [True]
+    with pytest.raises(KeyboardInterrupt):
+        flag._handle(2, None)
+    assert flag.signum == 15 and called == [True]
+
+
+def test_train_reads_wall_time_across_checkpoints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import csv
+
+    tick = 0.2578125  # 33/128: every sum below is exact
+    clock = [100.0]
+    monkeypatch.setattr(search, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    ev = Scripted(validation=per_call(0.0, 5.0, 1.0))
+    real = ev.score["train"]
+
+    def train_score(k: int, W: np.ndarray, seeds: np.ndarray) -> Any:
+        clock[0] += tick  # only training takes time
+        return real(k, W, seeds)
+
+    ev.score["train"] = train_score
+    scripted_train(monkeypatch, ev)
+    cfg = TrainConfig(
+        **{
+            **BASE,
+            "max_generations": 3,
+            "validate_every": 1,
+            "checkpoint_every": 1,
+            "solve_threshold": 3.0,
+            "stop_on_solve": False,
+            "growth": "off",
+        }
+    )
+    rec = search.train(cfg, tmp_path / "run")
+    assert rec["wall_s"] == round(3 * tick, 3) == 0.773
+    assert rec["wall_to_solve"] == round(2 * tick, 3) == 0.516  # solved at generation 2
+    with (tmp_path / "run" / "log.csv").open() as f:
+        assert [float(r["wall_s"]) for r in csv.DictReader(f)] == [0.258, 0.516, 0.773]
+
+
+def test_train_defaults_one_worker_and_no_progress_lines(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = TrainConfig(**{**BASE, "max_generations": 3})
+    built = scripted_train(monkeypatch, Scripted())
+    rec = search.train(cfg, tmp_path / "run")
+    assert built[0]["workers"] == 1 and rec["workers"] == 1
+    assert capsys.readouterr().err == ""
+    scripted_train(monkeypatch, Scripted())
+    search.train(cfg, tmp_path / "again", progress=60.0)
+    lines = capsys.readouterr().err.splitlines()
+    assert (
+        len(lines) == 1 and "] gen 1  steps 80 (33.3%)  best " in lines[0]
+    )  # the first after generation 1, then every 60 s
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"env_kwargs": {"bogus": 1}}, "env_kwargs: CartPole-v1 does not accept 'bogus'"),
+        ({"wrappers": ("GrayscaleObservation",)}, "wrappers: GrayscaleObservation cannot wrap CartPole-v1"),
+    ],
+)
+def test_train_checks_the_env_before_writing_anything(
+    kw: dict, match: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from tree_es.config import ConfigError
+
+    scripted_train(monkeypatch, Scripted())
+    with pytest.raises(ConfigError, match=match):
+        search.train(TrainConfig(**{**BASE, "max_generations": 2, **kw}), tmp_path / "run")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_train_fresh_ignores_a_checkpoint_of_another_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1})
+    ev = Scripted()
+    _dying(ev, at=2)
+    scripted_train(monkeypatch, ev)
+    with pytest.raises(KeyboardInterrupt):
+        search.train(cfg, tmp_path / "run")
+    other = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1, "popsize": 6})
+    scripted_train(monkeypatch, Scripted())
+    rec = search.train(other, tmp_path / "run", fresh=True)
+    assert rec["resumed_from_generation"] is None and rec["evaluations"] == 18
+
+
+def test_a_moved_checkpoint_is_named_on_stderr(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import re
+
+    cfg = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1})
+    ev = Scripted()
+    _dying(ev, at=2)
+    scripted_train(monkeypatch, ev)
+    with pytest.raises(KeyboardInterrupt):
+        search.train(cfg, tmp_path / "run")
+    capsys.readouterr()
+    ckpt = tmp_path / "run.checkpoint.pkl"
+    other = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1, "popsize": 6})
+    scripted_train(monkeypatch, Scripted())
+    search.train(other, tmp_path / "run", on_mismatch="move")
+    (moved,) = tmp_path.glob("run.checkpoint.pkl.refused-*")
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert re.fullmatch(
+        rf"checkpoint {re.escape(str(ckpt))} belongs to another config \(differs in: [^;]*popsize[^;]*\); "
+        rf"moved it to {re.escape(str(moved))} and starting fresh\n",
+        err,
+    ), err
+
+
+def test_a_signal_that_aborts_the_generation_checkpoints_the_one_before(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+    import signal
+
+    cfg = TrainConfig(**{**BASE, "max_generations": 6, "checkpoint_every": 100})
+    ev = Scripted()
+    ev.control = SimpleNamespace(stop=lambda: ev.abort.__setitem__("train", "signal"))  # aborts at once
+    real = ev.score["train"]
+
+    def score(k: int, W: np.ndarray, seeds: np.ndarray) -> Any:
+        if k == 1:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives during generation 2
+        return real(k, W, seeds)
+
+    ev.score["train"] = score
+    scripted_train(monkeypatch, ev)
+    with pytest.raises(search.Interrupted, match="stopped by signal 15 after generation 1; checkpoint"):
+        search.train(cfg, tmp_path / "run")
+    state = search.load_checkpoint(tmp_path / "run.checkpoint.pkl", cfg)
+    assert state.generation == 1 and [r["generation"] for r in state.log] == [1]
+    assert (tmp_path / "run" / "log.csv").read_text().splitlines()[1].split(",")[0] == "1"
+    assert len((tmp_path / "run" / "log.csv").read_text().splitlines()) == 2

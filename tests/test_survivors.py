@@ -366,3 +366,77 @@ def test_warm_growth_of_a_single_leaf_gives_the_fresh_root_the_mean_variance() -
     old = es.sigma**2 * es.sm.C
     np.testing.assert_allclose(np.diag(cov)[fresh], np.mean(np.diag(old)), rtol=1e-12)
     assert not cov[np.ix_(fresh, np.flatnonzero(source >= 0))].any()
+
+
+# ---- survivors of the run of 2026-12-17 ------------------------------------------------------------
+def test_profile_ci_default_is_2000_resamples() -> None:
+    taus = np.linspace(-1.5, 1.5, 13)
+    default = stats.performance_profile_ci(Z, taus)
+    for a, b in zip(default, stats.performance_profile_ci(Z, taus, 2000, 0.05, 0)):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(default[1], stats.performance_profile_ci(Z, taus, reps=2001)[1])
+
+
+def test_scores_of_more_than_two_dimensions_are_refused() -> None:
+    with pytest.raises(
+        ValueError, match=r"^scores must be 1-D \(runs\) or 2-D \(runs, tasks\), got shape \(2, 2, 2\)$"
+    ):
+        stats.stratified_bootstrap_ci(np.zeros((2, 2, 2)))
+
+
+def test_normalized_scores_coerce_unreadable_cells_and_scale_a_single_run() -> None:
+    summary = pd.DataFrame(
+        {
+            "env": ["A", "A", "A", "B"],
+            "label": ["x"] * 4,
+            "test_mean": pd.Series([0.0, "n/a", 4.0, 2.0], dtype=object),
+            "solve_threshold": pd.Series([8.0, "", 8.0, 10.0], dtype=object),
+        }
+    )
+    got = stats.normalized_scores(summary)
+    # A: 0 .. threshold 8, the unreadable score is NaN; B's one run is its env's worst: 0
+    np.testing.assert_array_equal(got.to_numpy(), [0.0, np.nan, 0.5, 0.0])
+
+
+def _pooled(env: str = "env") -> pd.DataFrame:
+    """Two envs listed out of order, labels listed unsorted, "mlp" with no finite score."""
+    rows = []
+    for e, shift in (("B", 10.0), ("A", 0.0)):
+        for i, (x, y) in enumerate(zip(X, Y)):
+            rows.append({env: e, "label": "tree/constant", "test_mean": x + shift})
+            rows.append({env: e, "label": "linear", "test_mean": y * (i % 3) + shift})
+            rows.append({env: e, "label": "mlp", "test_mean": math.nan})
+    return pd.DataFrame(rows)
+
+
+def test_aggregate_table_labels_in_order_envs_counted_defaults_and_seed() -> None:
+    summary = _pooled()
+    table = stats.aggregate_table(summary, reps=300)
+    assert table["label"].tolist() == ["tree/constant", "linear", "mlp"]  # as the summary lists them
+    assert table["n_envs"].tolist() == [2, 2, 0] and table["n"].tolist() == [16, 16, 0]
+    assert table.iloc[2, 3:].isna().all()  # no finite score: NaN, not an error
+    # each env's runs resampled within the env
+    norm = summary.assign(norm=stats.normalized_scores(summary))
+    tasks = {e: norm.loc[(norm.env == e) & (norm.label == "linear"), "norm"].to_numpy() for e in ("A", "B")}
+    assert tuple(table.iloc[1, 3:]) == stats.stratified_bootstrap_ci(tasks, stats.iqm, 300, 0.05, 0)
+    default = stats.aggregate_table(summary)
+    pd.testing.assert_frame_equal(default, stats.aggregate_table(summary, reps=2000, alpha=0.05, seed=0))
+    assert not default.equals(stats.aggregate_table(summary, reps=2001))
+    assert not default.equals(stats.aggregate_table(summary, seed=7))
+    # another name for the env column
+    renamed = stats.aggregate_table(_pooled("task"), env="task", reps=300)
+    pd.testing.assert_frame_equal(renamed, table)
+
+
+def test_aggregate_profiles_defaults_seed_index_and_empty() -> None:
+    summary = _pooled()
+    taus = [0.25, 0.5, 0.75]
+    profiles = stats.aggregate_profiles(summary, taus, reps=300)
+    assert profiles["label"].tolist() == ["tree/constant"] * 3 + ["linear"] * 3 + ["mlp"] * 3
+    pd.testing.assert_index_equal(profiles.index, pd.RangeIndex(9))
+    default = stats.aggregate_profiles(summary, taus)
+    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(summary, taus, reps=2000, alpha=0.05, seed=0))
+    assert not default.equals(stats.aggregate_profiles(summary, taus, reps=2001))
+    assert not default.equals(stats.aggregate_profiles(summary, taus, seed=7))
+    empty = stats.aggregate_profiles(summary.iloc[:0], taus)
+    assert empty.empty and list(empty.columns) == list(stats.PROFILE_COLUMNS)
