@@ -390,7 +390,7 @@ def test_normalized_scores_coerce_unreadable_cells_and_scale_a_single_run() -> N
             "env": ["A", "A", "A", "B"],
             "label": ["x"] * 4,
             "test_mean": pd.Series([0.0, "n/a", 4.0, 2.0], dtype=object),
-            "solve_threshold": pd.Series([8.0, "", 8.0, 10.0], dtype=object),
+            "solve_threshold": pd.Series([8.0, "n/a", 8.0, 10.0], dtype=object),
         }
     )
     got = stats.normalized_scores(summary)
@@ -434,9 +434,11 @@ def test_aggregate_profiles_defaults_seed_index_and_empty() -> None:
     profiles = stats.aggregate_profiles(summary, taus, reps=300)
     assert profiles["label"].tolist() == ["tree/constant"] * 3 + ["linear"] * 3 + ["mlp"] * 3
     pd.testing.assert_index_equal(profiles.index, pd.RangeIndex(9))
-    default = stats.aggregate_profiles(summary, taus)
-    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(summary, taus, reps=2000, alpha=0.05, seed=0))
-    assert not default.equals(stats.aggregate_profiles(summary, taus, reps=2001))
-    assert not default.equals(stats.aggregate_profiles(summary, taus, seed=7))
+    # 15 runs an env: bands fine enough to tell the resampling apart
+    fine = pd.DataFrame([{"env": e, "label": "x", "test_mean": z * (1 + k)} for k, e in enumerate("AB") for z in Z])
+    default = stats.aggregate_profiles(fine, taus)
+    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(fine, taus, reps=2000, alpha=0.05, seed=0))
+    for other in ({"reps": 2001}, {"seed": 1}, {"seed": 7}):
+        assert not default.equals(stats.aggregate_profiles(fine, taus, **other)), other
     empty = stats.aggregate_profiles(summary.iloc[:0], taus)
     assert empty.empty and list(empty.columns) == list(stats.PROFILE_COLUMNS)
