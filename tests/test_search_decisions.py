@@ -1097,3 +1097,13 @@ def test_a_signal_that_aborts_the_generation_checkpoints_the_one_before(
     assert state.generation == 1 and [r["generation"] for r in state.log] == [1]
     assert (tmp_path / "run" / "log.csv").read_text().splitlines()[1].split(",")[0] == "1"
     assert len((tmp_path / "run" / "log.csv").read_text().splitlines()) == 2
+
+
+def test_an_all_broken_generation_computes_no_statistic_of_an_empty_population() -> None:
+    import warnings
+
+    config, ev, state = setup(Scripted(train=per_call(np.nan)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "Mean of empty slice" would be an error
+        row = step(config, ev, state)
+    assert math.isnan(row["mean"]) and math.isnan(row["std"]) and row["best"] == -math.inf

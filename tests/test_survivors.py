@@ -442,3 +442,14 @@ def test_aggregate_profiles_defaults_seed_index_and_empty() -> None:
         assert not default.equals(stats.aggregate_profiles(fine, taus, **other)), other
     empty = stats.aggregate_profiles(summary.iloc[:0], taus)
     assert empty.empty and list(empty.columns) == list(stats.PROFILE_COLUMNS)
+
+
+def test_no_score_gives_nan_without_numpy_warnings() -> None:
+    import warnings
+
+    summary = pd.DataFrame({"env": ["A", "A"], "label": ["x", "x"], "test_mean": [math.nan, math.nan]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "Mean of empty slice" and scipy's small-sample warning
+        assert math.isnan(stats.iqm([math.nan]))
+        row = stats.summarize(summary).iloc[0]
+    assert row["n"] == 0 and row[["mean", "median", "iqm", "iqm_lo", "iqm_hi"]].isna().all()
