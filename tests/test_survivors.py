@@ -436,10 +436,16 @@ def test_aggregate_profiles_defaults_seed_index_and_empty() -> None:
     pd.testing.assert_index_equal(profiles.index, pd.RangeIndex(9))
     # 15 runs an env: bands fine enough to tell the resampling apart
     fine = pd.DataFrame([{"env": e, "label": "x", "test_mean": z * (1 + k)} for k, e in enumerate("AB") for z in Z])
-    default = stats.aggregate_profiles(fine, taus)
-    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(fine, taus, reps=2000, alpha=0.05, seed=0))
+    grid = np.linspace(0.02, 0.98, 49)  # seeds other than 5 differ from it at 20 or more of these taus
+    tasks = {e: stats.normalized_scores(fine)[fine.env == e].to_numpy() for e in ("A", "B")}
+    _, lo, hi = stats.performance_profile_ci(tasks, grid, 300, 0.05, 5)
+    got = stats.aggregate_profiles(fine, grid, reps=300, seed=5)
+    np.testing.assert_array_equal(got["lo"], lo)
+    np.testing.assert_array_equal(got["hi"], hi)
+    default = stats.aggregate_profiles(fine, grid)
+    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(fine, grid, reps=2000, alpha=0.05, seed=0))
     for other in ({"reps": 2001}, {"seed": 1}, {"seed": 7}):
-        assert not default.equals(stats.aggregate_profiles(fine, taus, **other)), other
+        assert not default.equals(stats.aggregate_profiles(fine, grid, **other)), other
     empty = stats.aggregate_profiles(summary.iloc[:0], taus)
     assert empty.empty and list(empty.columns) == list(stats.PROFILE_COLUMNS)
 
