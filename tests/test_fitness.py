@@ -388,22 +388,27 @@ def _hand_adapter(mid: list[float], half: list[float], scaled: list[bool]) -> ob
 
 
 @pytest.mark.parametrize(
-    ("mid", "half"),
+    ("mid", "half", "first"),
     [
-        ([2.0, 0.0, 0.0], [2.0, 1.0, 1.0]),  # unscaled dims at mid 0, half-width 1: one subtraction and division
-        ([2.0, 5.0, 0.0], [2.0, 1.0, 1.0]),  # otherwise the adapter's own mapping
-        ([2.0, 1.0, 0.0], [2.0, 1.0, 1.0]),
-        ([2.0, 0.0, 0.0], [2.0, 3.0, 1.0]),
-        ([2.0, 0.0, 0.0], [2.0, 2.0, 1.0]),
+        # unscaled dims at mid 0, half-width 1: one subtraction and one division over all dims
+        ([2.0, 0.0, 0.0], [2.0, 1.0, 1.0], [0.5, 7.0, -0.5]),
+        # otherwise the adapter's own mapping, which leaves the unscaled dims as they are
+        ([2.0, 5.0, 0.0], [2.0, 1.0, 1.0], [0.5, 7.0, -0.5]),
+        ([2.0, 1.0, 0.0], [2.0, 1.0, 1.0], [0.5, 7.0, -0.5]),
+        ([2.0, 0.0, 0.0], [2.0, 3.0, 1.0], [0.5, 7.0, -0.5]),
+        ([2.0, 0.0, 0.0], [2.0, 2.0, 1.0], [0.5, 7.0, -0.5]),
+        ([0.0, 5.0, 0.0], [1.0, 1.0, 1.0], [3.0, 7.0, -0.5]),  # even when the scaled dims are at 0 and 1
     ],
 )
-def test_input_map_equals_the_adapters_inputs_bit_for_bit(mid: list[float], half: list[float]) -> None:
+def test_input_map_equals_the_adapters_inputs_bit_for_bit(
+    mid: list[float], half: list[float], first: list[float]
+) -> None:
     from tree_es.runners.lockstep import _input_map
 
     adapter = _hand_adapter(mid, half, [True, False, True])
     obs = np.array([[3.0, 7.0, -0.5], [-1.0, 0.25, np.inf], [np.nan, -0.0, 2.0]])
     np.testing.assert_array_equal(_input_map(adapter)(obs), adapter.inputs(obs))
-    assert _input_map(adapter)(obs)[0].tolist() == [0.5, 7.0, -0.5]
+    assert _input_map(adapter)(obs)[0].tolist() == first
 
 
 def test_input_map_of_unscaled_observations_is_the_observations() -> None:
