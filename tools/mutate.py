@@ -17,9 +17,11 @@ survivor with its diff) goes to stdout and to `<workdir>/report.md`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -53,15 +55,43 @@ def copy_tree(workdir: Path, names: tuple[str, ...] = COPIED) -> None:
             shutil.copy2(src, dst)
 
 
+def orphaned_workers(workdir: Path) -> list[int]:
+    """Pids of multiprocessing workers left running in `workdir` by a test whose process is
+    gone. A mutant can make a spawned evaluation worker loop; mutmut's timeout then kills the
+    test's process, not the worker, which was started with its own signal handling (workers
+    ignore SIGINT and SIGTERM: tree_es.fitness) and would run until the machine is rebooted.
+    Linux only (reads /proc); elsewhere none are found."""
+    found = []
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            stat = (proc / "stat").read_text()
+            cmdline = (proc / "cmdline").read_bytes()
+            cwd = os.readlink(proc / "cwd")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == 1 and b"multiprocessing.spawn" in cmdline and Path(cwd).resolve() == workdir.resolve():
+            found.append(int(proc.name))
+    return found
+
+
 def mutmut(workdir: Path, *args: str, check: bool = True, capture: bool = False) -> str:
-    """Run `mutmut ARGS` in the copy, niced so experiments on the same cores go first."""
+    """Run `mutmut ARGS` in the copy, niced so experiments on the same cores go first, killing
+    orphaned evaluation workers of timed-out mutants every 15 seconds."""
     cmd = [sys.executable, "-m", "mutmut", *args]
-    done = subprocess.run(
-        cmd, cwd=workdir, check=False, text=True, capture_output=capture, preexec_fn=lambda: os.nice(5)
-    )
-    if check and done.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed with exit code {done.returncode}")
-    return done.stdout if capture else ""
+    out = subprocess.PIPE if capture else None
+    with subprocess.Popen(cmd, cwd=workdir, text=True, stdout=out, preexec_fn=lambda: os.nice(5)) as proc:
+        while True:
+            try:
+                stdout, _ = proc.communicate(timeout=15)
+                break
+            except subprocess.TimeoutExpired:
+                for pid in orphaned_workers(workdir):
+                    with contextlib.suppress(OSError):
+                        os.kill(pid, signal.SIGKILL)
+    if check and proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed with exit code {proc.returncode}")
+    return stdout if capture else ""
 
 
 def results(workdir: Path) -> dict[str, str]:
