@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from test_aggregate import write_fake_run
 
-from tree_es.study import budget
+from tree_es.study import budget, flatness
 from tree_es.study.aggregate import aggregate, read_run
 
 
@@ -129,7 +129,7 @@ def _curves() -> pd.DataFrame:
 
 
 def test_late_gains_compare_the_last_fifth_with_the_one_before():
-    gains = budget.late_gains(_curves(), "label").set_index("label")
+    gains = flatness.late_gains(_curves(), "label").set_index("label")
     assert gains.index.tolist() == ["tree/linear", "mlp", "linear"]
     # at 60, 80 and 100 steps (the longest run's end): tree/linear's runs hold 10 and 20,
     # 20 and 20, 40 and 30; the IQM of two is their mean
@@ -141,16 +141,16 @@ def test_late_gains_compare_the_last_fifth_with_the_one_before():
     # linear gained 0.25 over the last fifth, less than 5% of its rise of 10.25: flattened
     lin = gains.loc["linear"]
     assert (lin["gain"], lin["end"] - lin["start"], bool(lin["rising"])) == (0.25, 10.25, False)
-    assert bool(budget.late_gains(_curves(), "label", flat_share=0.02).set_index("label").loc["linear", "rising"])
+    assert bool(flatness.late_gains(_curves(), "label", flat_share=0.02).set_index("label").loc["linear", "rising"])
 
 
 def test_late_gains_of_no_curves_is_empty():
-    assert budget.late_gains(pd.DataFrame(), "label").empty
-    assert budget.late_gains(_curves().assign(**{budget.STEPS: math.nan}), "label").empty  # no validation totals
+    assert flatness.late_gains(pd.DataFrame(), "label").empty
+    assert flatness.late_gains(_curves().assign(**{budget.STEPS: math.nan}), "label").empty  # no validation totals
 
 
 @pytest.mark.parametrize("value", ["incumbent_val", "best_so_far"])
 def test_late_gains_read_the_column_asked_for(value):
     curves = _curves().assign(best_so_far=lambda f: 2 * f["incumbent_val"])
-    gains = budget.late_gains(curves, "label", value=value).set_index("label")
+    gains = flatness.late_gains(curves, "label", value=value).set_index("label")
     assert gains.loc["tree/linear", "gain"] == (15.0 if value == "incumbent_val" else 30.0)

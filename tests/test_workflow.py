@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pytest
 from test_aggregate import ROOT, write_fake_run
 
 TEST_TABLE = "config/experiments_test.tsv"
@@ -160,6 +161,7 @@ write_fake_run(Path(snakemake.output.run).parent, model=cfg["model"], leaf=cfg["
 '''
 
 
+@pytest.mark.slow  # about 30 s: a real Snakemake run with a crashing job (.ci/run runs it)
 def test_keep_going_draws_figures_and_tables_from_the_runs_that_exist(tmp_path):
     work = copy_workflow(tmp_path / "wf")
     (work / "workflow/scripts/train.py").write_text(FAKE_TRAIN.format(tests=str(ROOT / "tests")))

@@ -22,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from ...experiments import env_display
-from .. import budget, growth, significance, stats
+from .. import budget, flatness, growth, significance, stats
 from ..aggregate import GROWTH_ROLE, TREE_PREFIX, best_run, growth_runs, main_runs, shown_run
 from ..latex import (
     MISSING,
@@ -372,20 +372,20 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
 
 def curve_macros(frame: pd.DataFrame, curves: pd.DataFrame | None) -> Macros:
     """Per environment, whether each model's validation curve had flattened at the end of the
-    budget (tree_es.study.budget.late_gains over its runs' curves.csv rows, pooled by label):
+    budget (tree_es.study.flatness.late_gains over its runs' curves.csv rows, pooled by label):
     ``\\CurveGainLastFifth`` and ``\\CurveGainFifthBefore`` + env + label (the IQM's change),
     ``\\CurveState`` + env + label (still rising, flattened) and the sentence ``\\CurvesAtEnd``
     + env. Without curves the sentences are empty and the numbers n/a."""
-    m: Macros = {"FlatSharePct": fmt_percent(budget.FLAT_SHARE)}
+    m: Macros = {"FlatSharePct": fmt_percent(flatness.FLAT_SHARE)}
     runs = main_runs(curves) if curves is not None else None
     for env in envs_in_order(frame):
         group = frame[frame["env_key"] == env]
         e, slug = group["env_id"].iloc[0], group["slug"].iloc[0]
         labels = labels_in_order(group["label"])
-        gains = pd.DataFrame(columns=["label", *budget.LATE_COLUMNS])
+        gains = pd.DataFrame(columns=["label", *flatness.LATE_COLUMNS])
         if runs is not None:
             c = runs[(runs["slug"] == slug) & runs["label"].isin(labels)]
-            gains = budget.late_gains(c, "label")
+            gains = flatness.late_gains(c, "label")
         said = []
         for label in labels:
             row = gains[gains["label"] == label]

@@ -358,7 +358,7 @@ def curves_at_end(curves: Sequence[tuple[str, str, str, bool]]) -> str:
 
     `curves` holds (label, gain over the last fifth of the steps, gain over the fifth
     before, still rising) per model, the gains formatted already, from
-    tree_es.study.budget.late_gains.
+    tree_es.study.flatness.late_gains.
     """
     if not curves:
         return ""
