@@ -1,4 +1,4 @@
-# Default configuration: `snakemake --cores 2` runs it in about 10 minutes on 2 cores.
+# Default configuration: `snakemake --cores 2` runs it in about 11 minutes on 2 idle cores.
 # Every key is documented in config/README.md and checked against
 # workflow/schemas/config.schema.yaml when Snakemake starts.
 
@@ -10,10 +10,12 @@ experiments: config/experiments.tsv
 partial: false
 
 # Tables whose runs are reported but never trained by this config: their run folders under
-# results/runs/ are read where they exist (the walker study's results ship with the project;
-# config/walker.yaml trains them). Missing runs are named in the chapter.
+# results/runs/ are read where they exist (the walker study's and LunarLander's growth comparison's
+# results ship with the project; config/walker.yaml and --config experiments=config/growth_lander.tsv
+# train them). Missing runs are named in the chapter.
 shipped:
   - config/walker.tsv
+  - config/growth_lander.tsv
 
 train:
   threads: 1          # workers per training job (tree_es.search.train(workers=...))
