@@ -698,14 +698,11 @@ def test_train_refuses_or_moves_a_checkpoint_of_another_config(tmp_path: Path, m
     ]
 
 
-def test_a_signal_checkpoints_and_stops_after_the_generation(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def _sigterm_in_generation_2(ev: Scripted) -> None:
+    """Make `ev` send this process a SIGTERM while it scores generation 2's training episodes."""
     import os
     import signal
 
-    cfg = TrainConfig(**{**BASE, "max_generations": 6, "checkpoint_every": 100})
-    ev = Scripted()
-    stopped: list[bool] = []
-    ev.control = SimpleNamespace(stop=lambda: stopped.append(True))
     real = ev.score["train"]
 
     def score(k: int, W: np.ndarray, seeds: np.ndarray) -> Any:
@@ -714,6 +711,16 @@ def test_a_signal_checkpoints_and_stops_after_the_generation(tmp_path: Path, mon
         return real(k, W, seeds)
 
     ev.score["train"] = score
+
+
+def test_a_signal_checkpoints_and_stops_after_the_generation(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import signal
+
+    cfg = TrainConfig(**{**BASE, "max_generations": 6, "checkpoint_every": 100})
+    ev = Scripted()
+    stopped: list[bool] = []
+    ev.control = SimpleNamespace(stop=lambda: stopped.append(True))
+    _sigterm_in_generation_2(ev)
     scripted_train(monkeypatch, ev)
     with pytest.raises(
         search.Interrupted, match="stopped by signal 15 after generation 2; checkpoint .*again to resume"
@@ -1076,20 +1083,10 @@ def test_a_moved_checkpoint_is_named_on_stderr(
 def test_a_signal_that_aborts_the_generation_checkpoints_the_one_before(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import os
-    import signal
-
     cfg = TrainConfig(**{**BASE, "max_generations": 6, "checkpoint_every": 100})
     ev = Scripted()
     ev.control = SimpleNamespace(stop=lambda: ev.abort.__setitem__("train", "signal"))  # aborts at once
-    real = ev.score["train"]
-
-    def score(k: int, W: np.ndarray, seeds: np.ndarray) -> Any:
-        if k == 1:
-            os.kill(os.getpid(), signal.SIGTERM)  # arrives during generation 2
-        return real(k, W, seeds)
-
-    ev.score["train"] = score
+    _sigterm_in_generation_2(ev)
     scripted_train(monkeypatch, ev)
     with pytest.raises(search.Interrupted, match="stopped by signal 15 after generation 1; checkpoint"):
         search.train(cfg, tmp_path / "run")
