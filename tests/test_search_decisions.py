@@ -678,16 +678,22 @@ def test_train_resumes_from_its_checkpoint_into_the_same_files(tmp_path: Path, m
     assert search.train(cfg, tmp_path / "again", checkpoint_path=other, fresh=True)["resumed_from_generation"] is None
 
 
-def test_train_refuses_or_moves_a_checkpoint_of_another_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def _checkpoint_of_another_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> TrainConfig:
+    """Leave run.checkpoint.pkl of a run killed after generation 1 and return a config that
+    differs from that run's in popsize (the next training is scripted to finish)."""
     cfg = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1})
     ev = Scripted()
     _dying(ev, at=2)
     scripted_train(monkeypatch, ev)
     with pytest.raises(KeyboardInterrupt):
         search.train(cfg, tmp_path / "run")
-    ckpt = tmp_path / "run.checkpoint.pkl"
-    other = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1, "popsize": 6})
     scripted_train(monkeypatch, Scripted())
+    return TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1, "popsize": 6})
+
+
+def test_train_refuses_or_moves_a_checkpoint_of_another_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    other = _checkpoint_of_another_config(tmp_path, monkeypatch)
+    ckpt = tmp_path / "run.checkpoint.pkl"
     with pytest.raises(search.CheckpointMismatch, match="popsize"):
         search.train(other, tmp_path / "run")
     assert ckpt.exists()
@@ -1042,14 +1048,7 @@ def test_train_checks_the_env_before_writing_anything(
 
 
 def test_train_fresh_ignores_a_checkpoint_of_another_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    cfg = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1})
-    ev = Scripted()
-    _dying(ev, at=2)
-    scripted_train(monkeypatch, ev)
-    with pytest.raises(KeyboardInterrupt):
-        search.train(cfg, tmp_path / "run")
-    other = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1, "popsize": 6})
-    scripted_train(monkeypatch, Scripted())
+    other = _checkpoint_of_another_config(tmp_path, monkeypatch)
     rec = search.train(other, tmp_path / "run", fresh=True)
     assert rec["resumed_from_generation"] is None and rec["evaluations"] == 18
 
@@ -1059,16 +1058,9 @@ def test_a_moved_checkpoint_is_named_on_stderr(
 ) -> None:
     import re
 
-    cfg = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1})
-    ev = Scripted()
-    _dying(ev, at=2)
-    scripted_train(monkeypatch, ev)
-    with pytest.raises(KeyboardInterrupt):
-        search.train(cfg, tmp_path / "run")
+    other = _checkpoint_of_another_config(tmp_path, monkeypatch)
     capsys.readouterr()
     ckpt = tmp_path / "run.checkpoint.pkl"
-    other = TrainConfig(**{**BASE, "max_generations": 3, "checkpoint_every": 1, "popsize": 6})
-    scripted_train(monkeypatch, Scripted())
     search.train(other, tmp_path / "run", on_mismatch="move")
     (moved,) = tmp_path.glob("run.checkpoint.pkl.refused-*")
     out, err = capsys.readouterr()

@@ -15,7 +15,7 @@ from typing import Any
 
 import pandas as pd
 
-from . import stats
+from . import budget, stats
 from .aggregate import TREE_PREFIX, growth_runs, main_runs
 
 COUNT_COLUMNS = ["slug", "env", "env_kwargs", "label", "runs", "grew", "growths"]
@@ -104,7 +104,7 @@ def growth_numbers(
         iqm, lo, hi = (
             stats.stratified_bootstrap_ci(scores, stats.iqm, reps, alpha, seed) if len(scores) else (math.nan,) * 3
         )
-        steps = _num(g, "env_steps") + _num(g, "val_env_steps").fillna(0)
+        steps = _num(g, budget.STEPS)  # training + validation, as in the results tables
         rows.append(
             {
                 "experiment": experiment,
