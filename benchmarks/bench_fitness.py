@@ -16,7 +16,8 @@ the per-repeat ratios is reported (raw times are medians too).
    episodes and lockstep loop, minus the tree); the full fitness evaluation
    (`GymRunner.run`) runs the same episodes. Ratio = full steps/s over raw steps/s.
 2. Workers. `Evaluator(workers=1)` against `Evaluator(workers=2)` on the same population;
-   the results must be identical.
+   the results must be identical. Beside it, the machine's own ceiling: the same CPU work
+   that shares nothing, in one process against two (`machine_ceiling`).
 3. Backends. `backend="gymnasium"` against `backend="envpool"` (skipped when envpool is not
    installed). Different simulators run different episodes, so both the generation time
    and the throughput (env steps/s) are shown; the target is on the generation time.
@@ -253,6 +254,39 @@ def bench_workers(env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: 
         f"{env_id:<18s} {P}x{E} rows {steps:7d} steps | 1 worker {t1:6.2f} s | 2 workers {t2:6.2f} s | "
         f"speedup {ratio:.2f} | identical: {'yes' if same else 'NO'}"
     )
+    return ratio, line
+
+
+def _spin(n: int) -> int:
+    """n iterations of pure-Python arithmetic: CPU work that shares nothing between processes."""
+    x = 0
+    for i in range(n):
+        x = (x * 31 + i) % 1_000_003
+    return x
+
+
+def machine_ceiling(repeats: int, seconds: float = 0.2) -> tuple[float, str]:
+    """What two processes get on this machine at all: two units of `_spin` in this process,
+    one after the other, against one here and one in a spawned process at the same time (the
+    Evaluator's arrangement: this process plus a spawned worker). The workers figure can only
+    be read against it (a virtual machine's two vCPUs need not be two free cores)."""
+    import concurrent.futures
+    import multiprocessing
+
+    n = 100_000
+    t0 = time.perf_counter()
+    _spin(n)
+    n = max(1000, int(n * seconds / 2 / (time.perf_counter() - t0)))
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool.submit(_spin, 10).result()  # warm-up: spawn and import
+
+        def two() -> None:
+            other = pool.submit(_spin, n)
+            _spin(n)
+            other.result()
+
+        t1, t2, ratio = median_pair(lambda: (_spin(n), _spin(n)), two, repeats)
+    line = f"machine            2 x {n} spins  | 1 process  {t1:6.2f} s | 2 processes {t2:6.2f} s | speedup {ratio:.2f}"
     return ratio, line
 
 
@@ -535,10 +569,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 figures.append(Figure(f"policy: full / raw steps/s, {env_id} trained", ratio, TARGETS["policy"]))
     if "workers" not in skip:
         print("\n## 2. one worker vs two workers")
+        ceiling, line = machine_ceiling(args.repeats)
+        print(line, flush=True)
         for env_id in [e for e in args.workers_envs.split(",") if e]:
             ratio, line = bench_workers(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
             print(line, flush=True)
-            figures.append(Figure(f"workers: 2 vs 1 speedup, {env_id}", ratio, TARGETS["workers"]))
+            figures.append(
+                Figure(
+                    f"workers: 2 vs 1 speedup, {env_id}",
+                    ratio,
+                    TARGETS["workers"],
+                    note=f"two processes of pure CPU work on this machine: {ceiling:.2f}",
+                )
+            )
     if "envpool" not in skip:
         print("\n## 3. gymnasium vs envpool (1 process each; envpool with one thread per core)")
         for env_id in [e for e in args.envpool_envs.split(",") if e]:
