@@ -1,4 +1,4 @@
-# Default configuration: `snakemake --cores 2` runs it in about 11 minutes on 2 idle cores.
+# Default configuration: `snakemake --cores 2` runs it in about 10 minutes on 2 idle cores.
 # Every key is documented in config/README.md and checked against
 # workflow/schemas/config.schema.yaml when Snakemake starts.
 
