@@ -17,7 +17,8 @@ the per-repeat ratios is reported (raw times are medians too).
    (`GymRunner.run`) runs the same episodes. Ratio = full steps/s over raw steps/s.
 2. Workers. `Evaluator(workers=1)` against `Evaluator(workers=2)` on the same population;
    the results must be identical. Beside it, the machine's own ceiling: the same CPU work
-   that shares nothing, in one process against two (`machine_ceiling`).
+   that shares nothing, in one process against two (`machine_ceiling`), and the bound that
+   the row sharing itself sets for the population's episode lengths (`schedule_bound`).
 3. Backends. `backend="gymnasium"` against `backend="envpool"` (skipped when envpool is not
    installed). Different simulators run different episodes, so both the generation time
    and the throughput (env steps/s) are shown; the target is on the generation time.
@@ -46,6 +47,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from tree_es import fitness
 from tree_es.compiled import TreeLayout
 from tree_es.config import TrainConfig
 from tree_es.fitness import Evaluator, episode_seeds
@@ -252,7 +254,8 @@ def bench_workers(env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: 
     steps = int(out[1].lengths.sum())
     line = (
         f"{env_id:<18s} {P}x{E} rows {steps:7d} steps | 1 worker {t1:6.2f} s | 2 workers {t2:6.2f} s | "
-        f"speedup {ratio:.2f} | identical: {'yes' if same else 'NO'}"
+        f"speedup {ratio:.2f} | identical: {'yes' if same else 'NO'} | "
+        f"the row sharing's bound for these lengths {schedule_bound(out[1].lengths):.2f}"
     )
     return ratio, line
 
@@ -263,6 +266,31 @@ def _spin(n: int) -> int:
     for i in range(n):
         x = (x * 31 + i) % 1_000_003
     return x
+
+
+def schedule_bound(lengths: np.ndarray, workers: int = 2, reserve: float | None = None) -> float:
+    """The speedup that `Evaluator`'s row sharing allows for episodes of these lengths if a
+    step's only cost were its live rows' env steps (no fixed cost per step, no messages):
+    each process keeps `ceil((1 - RESERVE) K / workers)` rows live and takes the next row
+    (in row order) when one ends; a process's time is the sum of its live rows over its steps.
+    The rest of the gap to `workers` is the machine's and the runner's."""
+    reserve = fitness.RESERVE if reserve is None else reserve
+    rows = [int(n) for n in np.asarray(lengths).reshape(-1)]
+    target = max(1, math.ceil((1 - reserve) * len(rows) / workers))
+    clock, live, nxt = [0] * workers, [[] for _ in range(workers)], 0
+    done = [False] * workers
+    while not all(done):
+        p = min((c, i) for i, c in enumerate(clock) if not done[i])[1]  # the process that is behind steps next
+        take = min(target - len(live[p]), len(rows) - nxt)
+        if take > 0:
+            live[p] += rows[nxt : nxt + take]
+            nxt += take
+        if not live[p]:
+            done[p] = True
+            continue
+        clock[p] += len(live[p])
+        live[p] = [r - 1 for r in live[p] if r > 1]
+    return sum(rows) / max(clock)
 
 
 def machine_ceiling(repeats: int, seconds: float = 0.2) -> tuple[float, str]:
@@ -523,6 +551,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=TrainConfig().episodes,
         help="episodes per individual in the CMA-ES section (default: TrainConfig's, which the thesis config uses)",
     )
+    p.add_argument(
+        "--reserve",
+        type=float,
+        default=None,
+        help="share of a call's rows the workers leave untaken at the start (default: tree_es.fitness.RESERVE)",
+    )
     p.add_argument("--skip", default="", help="comma-separated sections to skip: policy, workers, envpool, cma")
     p.add_argument("--seed", type=int, default=0, help="seed of the populations and episode seeds")
     p.add_argument("--cma-child", default="", help=argparse.SUPPRESS)
@@ -543,10 +577,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.envs = args.workers_envs = args.envpool_envs = "LunarLander-v3"
         nsteps = 30
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    if args.reserve is not None:
+        fitness.RESERVE = args.reserve  # read by Evaluator.episodes at every call
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(
         f"# tree-es fitness benchmark: {os.cpu_count()} cores, load average {load:.2f} at start, "
-        f"population {args.population} x {args.episodes} episodes, {args.repeats} repeats"
+        f"population {args.population} x {args.episodes} episodes, {args.repeats} repeats, "
+        f"workers' reserve {fitness.RESERVE:g}"
         f"{', QUICK mode (figures meaningless)' if args.quick else ''}"
     )
     figures: list[Figure] = []

@@ -29,3 +29,30 @@ def test_quick_benchmark_runs_and_prints_a_summary() -> None:
     assert re.search(r"CMA-ES share, \d+ nodes, default BLAS threads\s+\d+\.\d%\s+target < ", summary), summary
     assert "same episodes: yes" in out and "identical: yes" in out
     assert "FAIL" not in out  # quick mode gives no verdicts
+
+
+def _bench_module():
+    spec = importlib.util.spec_from_file_location("bench_fitness", BENCH)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_schedule_bound_follows_the_row_sharing() -> None:
+    bound = _bench_module().schedule_bound
+    assert bound([5, 5, 5, 5]) == 2.0  # even rows split evenly
+    # 2 rows live per process: one takes the 10-step row and a 1-step row, the other the two
+    # 1-step rows; the first then steps its long row alone: 13 row-steps over 2 + 9
+    assert bound([10, 1, 1, 1]) == 13 / 11
+    assert bound([4] * 8, workers=1) == 1.0
+    # one process at a time per row: a single 7-step row cannot be shared
+    assert bound([7], reserve=0.0) == 1.0
+    # no reserve: one process takes both long rows (4 live each) and steps them alone, 4 + 2 x 7
+    assert bound([8, 8, 1, 1, 1, 1, 1, 1], reserve=0.0) == 22 / 18
+    # a larger reserve keeps fewer rows live (here 1) and hands the rest out as rows end
+    assert bound([8, 8, 1, 1, 1, 1, 1, 1], reserve=0.75) == 22 / 11
+    code = f"import sys; sys.path.insert(0, {str(BENCH.parent)!r}); import bench_fitness as b; print(b.machine_ceiling(1, 0.02)[1])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and re.fullmatch(r"machine .* speedup \d+\.\d\d\n", out.stdout), out.stderr[-2000:]
