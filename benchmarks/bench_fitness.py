@@ -416,14 +416,24 @@ def bench_envpool(
         replay()  # warm-up
         _, t_free, ceiling = median_pair(lambda: run(g, "g"), replay, repeats)
         t_full, t_free2, over = median_pair(lambda: run(e, "e"), replay, repeats)
+        # CPU seconds of this process, envpool's threads included: when the replay already keeps
+        # every core busy, a generation cannot take less wall time than its CPU time / cores, so
+        # the share cannot exceed the replay's CPU time over the generation's
+        c_full, c_free, _ = median_pair(lambda: run(e, "e"), replay, repeats, clock=time.process_time)
+        m_full, m_free, _ = median_pair(lambda: run(e, "e"), replay, repeats, clock=time.thread_time)
     share = 1.0 / over  # no-policy time / full envpool generation time, per repeat
+    cores = os.cpu_count() or 1
+    busy = c_free / t_free2 / cores
     sg, se = steps["g"][-1], steps["e"][-1]
     line = (
         f"{env_id:<18s} {P}x{E} rows | gymnasium {t_g:6.2f} s ({sg / t_g:7.0f} steps/s, {sg} steps) | "
         f"envpool {t_e:6.2f} s ({se / t_e:7.0f} steps/s, {se} steps) | generation speedup {ratio:.2f}, "
         f"throughput speedup {(se / t_e) / (sg / t_g):.2f} | envpool with no policy {t_free:6.2f} s: "
         f"ceiling {ceiling:.2f}\n{'':18s} envpool generation {t_full:6.2f} s vs the same steps with no policy "
-        f"{t_free2:6.2f} s: simulator share {share:.3f}"
+        f"{t_free2:6.2f} s: simulator share {share:.3f}\n{'':18s} CPU time: generation {c_full:6.2f} s "
+        f"(this thread {m_full:.3f} s), no policy {c_free:6.2f} s (this thread {m_free:.3f} s); the no-policy "
+        f"replay keeps {busy:.0%} of {cores} cores busy (were it 100 %, the share could be at most "
+        f"{c_free / c_full:.3f})"
     )
     return ratio, ceiling, share, line
 
