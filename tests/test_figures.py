@@ -67,6 +67,41 @@ def test_every_label_has_its_own_fixed_colour():
     assert style.labels_in_order(["mlp", "x", "tree/constant"]) == ["tree/constant", "mlp", "x"]
 
 
+def test_experiment_groups_differ_in_colour_line_style_and_marker():
+    okabe = style.OKABE_ITO
+    styles = style.group_styles(["main", "a", "b", "c"])
+    assert [s.color for s in styles.values()] == [
+        okabe["blue"],
+        okabe["orange"],
+        okabe["bluish green"],
+        okabe["reddish purple"],
+    ]
+    assert [s.linestyle for s in styles.values()] == ["-", "--", "-.", ":"]
+    assert [s.marker for s in styles.values()] == ["o", "s", "^", "D"]
+    # markers every 0.12 of the axes' diagonal, shifted so that those of 4 lines never coincide
+    assert [s.markevery for s in styles.values()] == [(0.0, 0.12), (0.06, 0.12), (0.03, 0.12), (0.09, 0.12)]
+    assert style.group_colors(["main", "a", "b", "c"]) == {g: s.color for g, s in styles.items()}
+    assert styles["a"].line() == {"color": okabe["orange"], "linestyle": "--", "marker": "s", "markevery": (0.06, 0.12)}
+    # no two neighbours in the palette (wrapping round) of one hue family
+    pairs = {frozenset((okabe["orange"], okabe["vermillion"])), frozenset((okabe["blue"], okabe["sky blue"]))}
+    palette = style.GROUP_PALETTE
+    assert sorted(palette) == sorted(okabe.values())
+    assert all(frozenset((palette[i - 1], palette[i])) not in pairs for i in range(len(palette)))
+    # the first 40 groups differ in (colour, line style); the same order gives the same styles
+    many = style.group_styles([f"e{i}" for i in range(41)])
+    looks = [(s.color, s.linestyle) for s in many.values()]
+    assert len(set(looks[:40])) == 40 and looks[40] == looks[0]
+    offsets = [s.markevery[0] for s in many.values() if s.markevery]
+    assert sorted(offsets[:8]) == [0.12 * k / 8 for k in range(8)]  # 8 groups: 8 evenly spread shifts
+    assert style.group_styles(["main", "a", "b", "c"]) == styles
+    # model labels keep their fixed colour and line style, without markers
+    assert style.group_styles(["tree/linear", "mlp"]) == {
+        "tree/linear": style.GroupStyle(style.LABEL_COLORS["tree/linear"], "-"),
+        "mlp": style.GroupStyle(style.LABEL_COLORS["mlp"], "--"),
+    }
+    assert style.group_styles(["mlp"])["mlp"].line() == {"color": style.LABEL_COLORS["mlp"], "linestyle": "--"}
+
+
 @pytest.fixture(scope="module")
 def results(tmp_path_factory) -> Path:
     """results/ of 2 CartPole experiments (tree/linear and mlp, 2 seeds) and a missing run."""
@@ -171,6 +206,13 @@ def test_learning_curves_against_wall_time_are_a_registered_figure(results):
     assert "curves_wall_CartPole-v1" in figures.figure_stems({"CartPole-v1": runs})
     stopped = "carried forward flat at its last value"
     assert stopped in kind.caption and stopped in figures.FIGURES["curves"].caption and stopped in kind.report
+    # the tree-size figures carry their medians forward too, and say so in the same words
+    sentence = next(s + "." for s in figures.FIGURES["curves"].caption.split(". ") if stopped in s)
+    assert sentence == (
+        "A run that stopped before the longest one (solved, or out of budget) is carried forward flat at its last value."
+    )
+    for name in ("curves", "curves_wall", "growth", "growthrules"):
+        assert sentence in figures.FIGURES[name].caption and sentence in figures.FIGURES[name].report, name
     data = FigureData.read(results / "summary.csv", results / "missing.csv", results / "curves.csv")
     with style.use():
         fig = learning_curves_wall(data, "CartPole-v1", FigureOptions(grid_points=20, reps=50))
@@ -226,6 +268,41 @@ def test_tree_size_holds_from_the_start_of_each_generation():
     # the growth figures place it on training + validation steps
     out = size_during_generations(curves.assign(**{STEPS: [15, 30, 8, 12]}))
     assert out[STEPS].tolist() == [0, 15, 0, 8] and out["env_steps"].tolist() == [10, 20, 5, 9]
+
+
+def test_growth_comparison_tells_overlapping_medians_apart(tmp_path):
+    """Four experiments whose trees never grow: their medians lie on each other at 1 node,
+    each with its own colour, line style and markers; a run that stopped early is carried
+    forward in its group's median."""
+    from tree_es.study.figures.curves import growth_variants
+
+    expected = []
+    runs = [("tl", "model", (100, 200, 300)), ("g1", "growth", (100, 200)), ("g2", "growth", (100, 200, 300))]
+    runs.append(("g3", "growth", (100, 200, 300)))
+    for name, role, steps in runs:
+        folder = tmp_path / name / "seed0"
+        write_fake_run(folder, steps=steps, nodes=(1,) * len(steps), best=(1.0,) * len(steps))
+        expected.append(
+            {"experiment": name, "seed": 0, "path": str(folder), "slug": "CartPole-v1", "label": "", "role": role}
+        )
+    write_aggregates(expected, tmp_path / "summary.csv", tmp_path / "curves.csv", tmp_path / "missing.csv")
+    data = FigureData.read(tmp_path / "summary.csv", tmp_path / "missing.csv", tmp_path / "curves.csv")
+    with style.use():
+        fig = growth_variants(data, "CartPole-v1", FigureOptions(grid_points=20))
+    medians = {ln.get_gid(): ln for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("median:")}
+    assert list(medians) == ["median:tl", "median:g1", "median:g2", "median:g3"]
+    looks = [(ln.get_color(), ln.get_linestyle(), ln.get_marker(), ln.get_markevery()) for ln in medians.values()]
+    assert looks == [
+        (style.OKABE_ITO["blue"], "-", "o", (0.0, 0.12)),
+        (style.OKABE_ITO["orange"], "--", "s", (0.06, 0.12)),
+        (style.OKABE_ITO["bluish green"], "-.", "^", (0.03, 0.12)),
+        (style.OKABE_ITO["reddish purple"], ":", "D", (0.09, 0.12)),
+    ]
+    for ln in medians.values():  # all at 1 node over the whole grid, g1 carried past its end
+        assert ln.get_ydata().tolist() == [1.0] * 20
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
 
 
 LANDER_FEATURES = ["x", "y", "vx", "vy", "angle", "angular_velocity", "left_leg", "right_leg"]

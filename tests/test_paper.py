@@ -349,7 +349,8 @@ def _dummy_figure(path: Path) -> None:
 def test_thesis_builds_from_a_tiny_result_set(summary_csv, tmp_path):
     base = tmp_path / "paper"
     base.mkdir()
-    shutil.copy(PAPER_DIR / "thesis.tex", base / "thesis.tex")
+    for name in ("thesis.tex", "references.bib"):
+        shutil.copy(PAPER_DIR / name, base / name)
     figures = [
         base / "figures" / f"{kind}_{env}.pdf"
         for env in ("CartPole-v1", "Pendulum-v1")
@@ -428,7 +429,8 @@ def thesis_like_summary() -> pd.DataFrame:
 def test_thesis_builds_for_the_thesis_environments(tmp_path):
     base = tmp_path / "paper"
     base.mkdir()
-    shutil.copy(PAPER_DIR / "thesis.tex", base / "thesis.tex")
+    for name in ("thesis.tex", "references.bib"):
+        shutil.copy(PAPER_DIR / name, base / name)
     summary = tmp_path / "summary.csv"
     thesis_like_summary().to_csv(summary, index=False)
     facts = {

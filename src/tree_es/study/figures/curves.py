@@ -57,7 +57,8 @@ def learning_curves_wall(data: FigureData, slug: str | None, options: FigureOpti
 
 def _learning_curves(data: FigureData, slug: str | None, options: FigureOptions, x: str):
     s, c = data.env(slug), data.curves[data.curves["slug"] == slug]
-    group, keys, colors = groups(s)
+    group, keys, _ = groups(s)
+    styles = style.group_styles(keys)
     fig, axes = new_figure(width=10.0, ncols=2, sharey=True)
     if c.empty:
         for ax in axes[0]:
@@ -70,15 +71,8 @@ def _learning_curves(data: FigureData, slug: str | None, options: FigureOptions,
             for key in keys:
                 b = bands[bands[group] == key]
                 n = int(s[s[group] == key].shape[0])
-                ax.plot(
-                    b[x] / per,
-                    b["iqm"],
-                    color=colors[key],
-                    linestyle=style.linestyle(key),
-                    label=f"{key} (n={n})",
-                    gid=f"curve:{key}",
-                )
-                ax.fill_between(b[x] / per, b["lo"], b["hi"], color=colors[key], alpha=0.2, linewidth=0)
+                ax.plot(b[x] / per, b["iqm"], **styles[key].line(), label=f"{key} (n={n})", gid=f"curve:{key}")
+                ax.fill_between(b[x] / per, b["lo"], b["hi"], color=styles[key].color, alpha=0.2, linewidth=0)
             threshold(ax, threshold_of(s))
             if x == WALL:
                 wall_axis(ax, unit)
@@ -114,8 +108,8 @@ def tree_growth(data: FigureData, slug: str | None, options: FigureOptions):
     s = data.env(slug)
     s = s[s["label"].astype(str).str.startswith("tree/")]
     c = data.curves[(data.curves["slug"] == slug) & data.curves["label"].astype(str).str.startswith("tree/")]
-    group, keys, colors = groups(s)
-    fig = _sizes(s, c, group, keys, colors, options, "tree size (| = growth)")
+    group, keys, _ = groups(s)
+    fig = _sizes(s, c, group, keys, style.group_styles(keys), options, "tree size (| = growth)")
     note(fig, missing_note(data.missing, slug))
     return fig
 
@@ -128,7 +122,7 @@ def growth_variants(data: FigureData, slug: str | None, options: FigureOptions):
     c = c[c["slug"] == slug]
     c = c[c["experiment"].isin(set(s["experiment"]))]
     keys = list(dict.fromkeys(s["experiment"]))
-    fig = _sizes(s, c, "experiment", keys, style.group_colors(keys), options, "growth variants (| = growth)")
+    fig = _sizes(s, c, "experiment", keys, style.group_styles(keys), options, "growth variants (| = growth)")
     note(fig, missing_note(data.all_missing[data.all_missing["experiment"].isin(keys)], slug))
     return fig
 
@@ -138,11 +132,12 @@ def _sizes(
     c: pd.DataFrame,
     group: str,
     keys: list[str],
-    colors: dict[str, str],
+    styles: dict[str, style.GroupStyle],
     options: FigureOptions,
     what: str,
 ):
-    """Nodes against env steps: each run a thin step line ticked where it grew, the median per group bold."""
+    """Nodes against env steps: each run a thin step line ticked where it grew, the median per
+    group bold in the group's style (line style and markers too, for experiments)."""
     c = size_during_generations(c)
     fig, axes = new_figure()
     ax = axes[0, 0]
@@ -150,13 +145,13 @@ def _sizes(
         empty(ax, "no tree runs yet")
     else:
         for (key, _, _), run in c.groupby([group, "experiment", "seed"], sort=True):
-            ax.step(run[STEPS], run["n_nodes"], where="post", color=colors[key], alpha=0.45, linewidth=0.9)
+            ax.step(run[STEPS], run["n_nodes"], where="post", color=styles[key].color, alpha=0.45, linewidth=0.9)
             grown = run[run["n_nodes"].diff() > 0]
             ax.plot(
                 grown[STEPS],
                 grown["n_nodes"],
                 "|",
-                color=colors[key],
+                color=styles[key].color,
                 markersize=10,
                 markeredgewidth=1.5,
                 alpha=0.8,
@@ -166,7 +161,15 @@ def _sizes(
             if not (c[group] == key).any():
                 continue
             sizes = pd.DataFrame(run_values(c[c[group] == key], grid, "n_nodes"))
-            ax.step(grid, sizes.median(axis=0), where="post", color=colors[key], linewidth=2, label=f"{key} (median)")
+            ax.step(
+                grid,
+                sizes.median(axis=0),
+                where="post",
+                **styles[key].line(),
+                linewidth=2,
+                label=f"{key} (median)",
+                gid=f"median:{key}",
+            )
         max_nodes = pd.to_numeric(s.get("max_nodes"), errors="coerce").max() if "max_nodes" in s else math.nan
         if math.isfinite(max_nodes):
             ax.axhline(max_nodes, color="#999999", linestyle=":", linewidth=1, label="max_nodes")

@@ -139,11 +139,11 @@ FIGURES: dict[str, FigureKind] = {
             needs="trees",
             curves=True,
             caption="Size of the trees (nodes) against environment steps (training plus validation), median "
-            "over seeds; ticks mark growths, the dotted line the node limit.",
+            "over seeds; ticks mark growths, the dotted line the node limit. " + _STOPPED,
             report="Tree size on {env}: nodes of the current tree against environment steps (training plus "
             "validation), each run a thin "
             "line with a tick where the tree grew (thesis Algorithm 3, on stagnation), the bold line the "
-            "median over seeds; the dotted line is max_nodes.",
+            "median over seeds; the dotted line is max_nodes. " + _STOPPED,
         ),
         FigureKind(
             "growthrules",
@@ -153,12 +153,12 @@ FIGURES: dict[str, FigureKind] = {
             caption="The growth comparison: size of the trees (nodes) against environment steps (training "
             "plus validation) for each "
             "growth variant and the main tree row of its model, each run a thin line ticked where it grew, "
-            "the median over seeds bold; the dotted line is the node limit.",
+            "the median over seeds bold; the dotted line is the node limit. " + _STOPPED,
             report="Growth comparison on {env}: nodes of the current tree against environment steps (training "
             "plus validation) for each "
             "growth variant of the table (rows with role growth: the thesis's rule, fixed depth, warm "
             "restarts, ...) and the main tree row of the same model, at the same budget. Thin lines are "
-            "runs, ticks their growths, bold lines the median over seeds; the dotted line is max_nodes.",
+            "runs, ticks their growths, bold lines the median over seeds; the dotted line is max_nodes. " + _STOPPED,
         ),
         FigureKind(
             "tree",

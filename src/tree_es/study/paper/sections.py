@@ -33,6 +33,14 @@ ROLLOUT_CAPTION = (
     r"swing-up is shown."
 )
 
+ACROSS_TEXT = (
+    "The tables and figures of this section span the environments: the exact tests of every "
+    "tree variant against every baseline with Holm's correction over all of them, the test "
+    "scores normalized per environment and pooled per model, how often the trees grew, and "
+    "what the models do on their test episodes. The discussion below reads them."
+)
+"""The prose of the section "Across environments", before its tables and figures."""
+
 
 def figure_caption(stem: str, env: str | None = None) -> str:
     """Caption of a generated figure, from its kind's registry entry (the stem's first part)."""
@@ -191,11 +199,12 @@ def write_sections(
     rest_tables = [t for t in table_paths if env_of(t, slugs) is None]
     rest_figures = [p for p in figure_paths if env_of(p, slugs) is None]
     if rest_tables or rest_figures:
-        lines += ["", rf"\{level}{{Across environments}}\label{{sec:results-all}}", ""]
+        lines += ["", rf"\{level}{{Across environments}}\label{{sec:results-all}}", "", ACROSS_TEXT, ""]
         for table in rest_tables:
             lines += _table_lines(table, base)
         for fig in rest_figures:
             lines += _figure(fig, base, figure_caption(fig.stem), f"fig:{letters(fig.stem)}")
+        lines.append(r"\clearpage")
     absent = absent_envs_text(read_missing(missing_csv) if missing_csv else None, set(slugs))
     if absent:
         lines += ["", rf"\{level}{{Runs not yet available}}\label{{sec:results-absent}}", "", absent]
