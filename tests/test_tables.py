@@ -196,6 +196,7 @@ def test_hyperparameter_zeros_are_named():
     assert r"\texttt{nsteps} = env limit" in tex and r"\texttt{max\_generations} = none" in tex
     assert r"\texttt{growth\_sigma} = sigma0" in tex and "env limit: the environment's own time limit" in tex
     assert tables._hyper_value("popsize", 0) == "pycma default" and tables._hyper_value("popsize", 40) == "40"
+    assert tables._hyper_value("init_depth", 0) == "0 (one leaf)" and tables._hyper_value("init_depth", 1) == "1"
 
 
 def test_stats_tables(results):

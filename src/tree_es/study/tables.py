@@ -220,6 +220,7 @@ ZERO_CELLS = {
     "nsteps": ("env limit", "env limit: the environment's own time limit per episode."),
     "max_generations": ("none", None),
     "growth_sigma": ("sigma0", None),
+    "init_depth": ("0 (one leaf)", None),
 }
 """Fields whose 0 means something else: the cell's word and the note that explains it."""
 
