@@ -17,6 +17,10 @@ shipped:
   - config/walker.tsv
   - config/growth_lander.tsv
 
+# Environments that several models solve within a few generations: they check the pipeline,
+# so the discussion does not count them as evidence on the hypothesis (their verdicts stay).
+sanity_checks: [CartPole-v1, Acrobot-v1]
+
 train:
   threads: 1          # workers per training job (tree_es.search.train(workers=...))
   mem_mb: 2000        # resources.mem_mb of a training job

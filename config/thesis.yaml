@@ -1,7 +1,10 @@
 # The thesis's experiments: LunarLander-v3 and BipedalWalker-v3 (normal and hardcore),
-# 10 seeds, thesis budgets. About 140 CPU hours (config/README.md, "Budgets"): run it on
+# 10 seeds, thesis budgets. About 75 CPU hours (config/README.md, "Budgets"): run it on
 # a cluster, e.g. snakemake --configfile config/thesis.yaml --executor slurm --jobs 100
 experiments: config/experiments_thesis.tsv
+
+# Acrobot-v1 checks the pipeline; the discussion does not count it as evidence (config/config.yaml).
+sanity_checks: [Acrobot-v1]
 
 train:
   threads: 1

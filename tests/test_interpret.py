@@ -223,3 +223,116 @@ def test_replayed_test_episodes_match_a_trained_runs_files(tmp_path):
     assert {int(k): int(v) for k, v in leaves.items()} == {i: visits[i] for i in (1, 2) if visits[i]}
     assert set(frames["phases"]["phase"]) <= {"balance", "swing-up"} and "pumping" in frames["phases"]
     assert frames["rules"]["visits"].sum() == sum(ev["length"])
+
+
+# ---- the chapter's switch table (tree_es.study.switches) ---------------------------------------------
+def _switch_row(env, slug, experiment, label, seed, switches, leaf_switches, used, share, regions, length, episodes=10):
+    return {
+        "env": env,
+        "slug": slug,
+        "experiment": experiment,
+        "label": label,
+        "seed": seed,
+        "episodes": episodes,
+        "test_mean": 0.0,
+        "action_switches": switches,
+        "leaf_switches": leaf_switches,
+        "leaves_visited": used,
+        "leaves_used": used,
+        "top_leaf_share": share,
+        "actions_used": 2.0,
+        "regions_visited": regions,
+        "length": length,
+    }
+
+
+SWITCH_ROWS = [  # as switch_table writes them: an MLP has no leaves (leaf -1), a linear policy one leaf
+    _switch_row(ENV, ENV, "cp_mlp", "mlp", 0, 40.0, 0.0, 0, math.nan, 2.0, 480.0),
+    _switch_row(ENV, ENV, "cp_tree", "tree/linear", 0, 10.0, 2.0, 2, 0.8, 3.0, 500.0),
+    _switch_row(ENV, ENV, "cp_tree", "tree/linear", 1, 15.0, 4.0, 3, 0.7, 4.0, 500.0),
+    _switch_row("Pendulum-v1", "Pendulum-v1", "pd_lin", "linear", 0, math.nan, 0.0, 1, 1.0, 1.0, 200.0),
+    _switch_row("Pendulum-v1", "Pendulum-v1", "pd_tree", "tree/linear", 0, math.nan, 4.0, 2, 0.6, 2.0, 200.0),
+]
+
+
+def _body(tex: str) -> list[str]:
+    return tex.split(r"\midrule", 1)[1].split(r"\bottomrule", 1)[0].strip().splitlines()
+
+
+def test_switch_latex_exact_rows_and_caption():
+    from tree_es.study import switches
+
+    tex = switches.switches_latex(
+        pd.DataFrame(SWITCH_ROWS, columns=it.SWITCH_COLUMNS), {"Pendulum-v1": "Pendulum (v1)"}
+    )
+    assert _body(tex) == [  # trees first; leaf columns of the baselines and action switches on Box: --
+        r"CartPole-v1 & tree/linear & 2 & 12.5 & 3.0 & 2.5 & 3.5 & 75\% & 500 \\",
+        r" & mlp & 1 & 40.0 & -- & -- & 2.0 & -- & 480 \\",
+        r"\midrule",
+        r"Pendulum (v1) & tree/linear & 1 & -- & 4.0 & 2.0 & 2.0 & 60\% & 200 \\",
+        r" & linear & 1 & -- & -- & -- & 1.0 & -- & 200 \\",
+    ]
+    assert r"\label{tab:switches}" in tex and r"\begin{tabular}{llrrrrrrr}" in tex and r"\toprule" in tex
+    assert (
+        "Environment & Model & Runs & Action switches & Leaf switches & Leaves used & Regions & Busiest leaf & Length"
+        in tex
+    )
+    caption = tex.split(r"\caption{", 1)[1].split("}\n", 1)[0]
+    assert "its first 10 test episodes." in caption and "fewer" not in caption and "BipedalWalker" not in caption
+    assert "piecewise constant too (the argmax" in caption and "A region is a (leaf, action) pair" in caption
+
+
+def test_switch_latex_names_fewer_episodes_and_the_long_envs():
+    from tree_es.study import switches
+
+    assert [switches.switch_episodes(e) for e in (ENV, "LunarLander-v3", "BipedalWalker-v3", "NoSuchEnv-v0")] == [
+        10,
+        10,
+        2,
+        10,
+    ]
+    walker = _switch_row(
+        "BipedalWalker-v3", "BipedalWalker-v3", "w", "tree/constant", 0, math.nan, 9.0, 4, 0.5, 4.0, 1600.0, 2
+    )
+    rows = [{**SWITCH_ROWS[0], "episodes": 5}, walker]
+    tex = switches.switches_latex(pd.DataFrame(rows, columns=it.SWITCH_COLUMNS))
+    assert (
+        r"its first 10 test episodes (2 on \texttt{BipedalWalker-v3}, whose episodes may last more than 1\,000 steps), "
+        "or all of them where a run has fewer." in tex
+    )
+    assert _body(tex)[-1] == r"BipedalWalker-v3 & tree/constant & 1 & -- & 9.0 & 4.0 & 4.0 & 50\% & 1600 \\"
+    empty = switches.switches_latex(pd.DataFrame(columns=it.SWITCH_COLUMNS))
+    assert r"\emph{No runs to replay.}" in empty and r"\label{tab:switches}" in empty
+
+
+def test_write_switches_replays_the_main_runs_only(tmp_path):
+    from tree_es.study import switches
+
+    model = TreeModel(cart_tree())
+    run = tmp_path / "runs" / "cart_tree" / "seed0"
+    run.mkdir(parents=True)
+    write_json(run / "tree.json", meta_of(model))
+    pd.DataFrame({"episode": [0], "seed": SEEDS[:1], "return": [100.0], "length": [100]}).to_csv(
+        run / "eval.csv", index=False
+    )
+    (run / "run.json").write_text(json.dumps({"seed": 0, "config": {"nsteps": 100}}))
+    common = {
+        "env": ENV,
+        "env_kwargs": "{}",
+        "seed": 0,
+        "test_mean": 100.0,
+        "solved": False,
+        "env_steps": 1,
+        "wall_s": 1.0,
+    }
+    pd.DataFrame(
+        [
+            {**common, "experiment": "cart_tree", "label": "tree/constant", "role": "model"},
+            {**common, "experiment": "no_such_folder", "label": "tree/constant", "role": "growth"},
+        ]
+    ).to_csv(tmp_path / "summary.csv", index=False)
+    table = switches.write_switches(tmp_path / "summary.csv", tmp_path / "runs", tmp_path / "t" / "switches.tex")
+    assert table[["experiment", "slug", "episodes", "length"]].values.tolist() == [["cart_tree", ENV, 1, 100.0]]
+    tex = (tmp_path / "t" / "switches.tex").read_text()
+    assert _body(tex)[0].startswith("CartPole-v1 & tree/constant & 1 & ")
+    assert "or all of them where a run has fewer" in tex

@@ -240,6 +240,25 @@ def test_verdict_macros(numbers):
     )
 
 
+def test_sanity_checks_keep_their_verdicts_but_leave_the_counts(summary_csv):
+    frame = pd.read_csv(summary_csv)
+    numbers = macros.compute_numbers(
+        _six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50, sanity_checks=["CartPole-v1"]
+    )
+    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == "outperformed"  # the section's verdict stays
+    # only Pendulum counts: it has no mlp runs, and its linear comparison is undecidable
+    assert numbers["NumEnvsWithMlp"] == "0" and numbers["NumEnvsTreeBeatsMlp"] == "0"
+    assert numbers["NumEnvsWithLinear"] == "1" and numbers["NumEnvsTreeUndecidableLinear"] == "1"
+    assert numbers["HypothesisVerdict"].startswith("the data neither support nor contradict the hypothesis")
+    assert numbers["SanityChecksReading"] == (
+        r"\texttt{CartPole-v1} is a sanity check of the pipeline (Section~\ref{sec:setup}): its verdicts "
+        "stand in the tables, but they are left out of these counts and of the reading of the hypothesis."
+    )
+    counted = macros.compute_numbers(_six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
+    assert counted["NumEnvsTreeBeatsMlp"] == "1" and counted["SanityChecksReading"] == ""
+    assert counted["HypothesisVerdict"].startswith("the data support the hypothesis on 1 of the 2")
+
+
 def test_perceptron_equals_linear_on_discrete(numbers):
     assert numbers["PerceptronSameAsLinearCartPoleVOne"] == "3"
     assert numbers["PerceptronLinearPairsCartPoleVOne"] == "3"

@@ -87,6 +87,22 @@ def test_adding_a_row_schedules_only_its_runs(tmp_path):
     assert {r for r in counts if r.startswith("figure_")} >= {"figure_curves", "figure_scores", "figure_solved"}
 
 
+def test_the_switch_table_is_one_of_the_chapters_tables(tmp_path):
+    """paper/tables/switches.tex (rule switches) is an input of the sections job (chapter_tables)."""
+    work = copy_workflow(tmp_path / "wf")
+    time.sleep(0.05)  # run folders strictly newer than the copied train script
+    for experiment, seed in table_runs(work / TEST_TABLE):
+        write_fake_run(work / f"results/runs/{experiment}/seed{seed}", seed=seed)
+    dry = snakemake(work, "-n", "--configfile", "config/test.yaml", "--", "paper/generated/results_sections.tex")
+    out = dry.stdout + dry.stderr
+    assert dry.returncode == 0, out[-3000:]
+    assert job_counts(out)["switches"] == 1 and train_jobs(out) == set()
+    jobs = {m[0]: m[1] for m in re.findall(r"^(?:local)?rule (\w+):\n((?:    .*\n)+)", out, re.M)}
+    assert "output: paper/tables/switches.tex" in jobs["switches"]
+    inputs = re.search(r"input: (.*)", jobs["sections"])
+    assert inputs and "paper/tables/switches.tex" in inputs[1].split(", ")
+
+
 # ---- (b) broken tables ----------------------------------------------------------------------
 BROKEN_ROWS = {
     # name: (row, the column named in the message, a piece of the allowed values / the problem)

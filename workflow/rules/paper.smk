@@ -3,7 +3,8 @@
 #
 #   snakemake --cores 2 paper          # everything up to paper/thesis.pdf
 #   snakemake --cores 2 rollouts       # only the rollout filmstrips and GIFs
-#   snakemake --cores 2 readouts       # the best trees' rules tables and tree-and-rollout GIFs
+#   snakemake --cores 2 readouts       # the best trees' rules tables and tree-and-rollout GIFs, and
+#                                      # the switch table of all envs (paper/tables/switches.tex)
 #
 # LaTeX is a system dependency (docs/paper.md):
 #   apt-get install -y --no-install-recommends latexmk texlive-latex-recommended
@@ -16,6 +17,7 @@ localrules:
     rollout,
     rollouts,
     tree_rules,
+    switches,
     animation,
     readouts,
     paper,
@@ -33,6 +35,7 @@ rule numbers:
         reps=config["stats"]["reps"],
         alpha=config["stats"]["alpha"],
         seed=config["stats"]["seed"],
+        sanity_checks=config["sanity_checks"],
         code=NUMBERS_CODE,
     script:
         "../scripts/paper_numbers.py"
@@ -110,6 +113,24 @@ rule tree_rules:
         "../scripts/readout.py"
 
 
+# Replays the first test episodes of every main run (SWITCH_EPISODES, fewer on the walkers:
+# tree_es.study.switches.switch_episodes); about 40 s on one core for the default config.
+rule switches:
+    input:
+        summary="results/summary.csv",
+    output:
+        SWITCHES_TABLE,
+    log:
+        "logs/readout/switches.log",
+    params:
+        runs_dir="results/runs",
+        episodes=SWITCH_EPISODES,
+        long_episodes=SWITCH_EPISODES_LONG,
+        code=SWITCHES_CODE,
+    script:
+        "../scripts/switches.py"
+
+
 rule animation:
     input:
         summary="results/summary.csv",
@@ -138,6 +159,7 @@ rule readouts:
 rule paper:
     input:
         tex="paper/thesis.tex",
+        bib="paper/references.bib",
         numbers="paper/generated/numbers.tex",
         sections="paper/generated/results_sections.tex",
         setup="paper/generated/setup_envs.tex",

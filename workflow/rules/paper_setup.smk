@@ -2,6 +2,7 @@
 # includes it): config["paper"] (its keys, bounds and defaults are in
 # workflow/schemas/config.schema.yaml), LaTeX detection, and the files the chapter needs.
 from tree_es.study.paper import build as _build
+from tree_es.study.switches import SWITCH_EPISODES, SWITCH_EPISODES_LONG
 
 LATEX_PACKAGES = " ".join(_build.LATEX_PACKAGES)
 LATEX_INSTALL = f"apt-get install -y --no-install-recommends {LATEX_PACKAGES}"
@@ -42,6 +43,7 @@ NUMBERS_CODE = code_hash("tree_es.study.paper.numbers")
 SECTIONS_CODE = code_hash("tree_es.study.paper.sections")
 ROLLOUT_CODE = code_hash("tree_es.study.rollout")
 READOUT_CODE = code_hash("tree_es.study.readout")
+SWITCHES_CODE = code_hash("tree_es.study.switches")
 
 
 def rollout_files(ext=("pdf", "png", "gif")):
@@ -55,11 +57,17 @@ PAPER_TARGETS += rollout_files()
 TREE_SLUGS = [slug for slug, env in env_runs(REPORTED).items() if env.trees]
 
 
+SWITCHES_TABLE = "paper/tables/switches.tex"  # what differs between the model classes, all envs
+
+
 def readout_files():
-    """The best tree's rules table and tree-and-rollout GIF of every env with tree runs."""
-    return [f"paper/tables/rules_{slug}.tex" for slug in TREE_SLUGS] + [
-        f"paper/figures/animation_{slug}.gif" for slug in TREE_SLUGS
-    ]
+    """The best tree's rules table and tree-and-rollout GIF of every env with tree runs, and
+    the switch table of all envs (SWITCHES_TABLE), all read off replayed test episodes."""
+    return (
+        [f"paper/tables/rules_{slug}.tex" for slug in TREE_SLUGS]
+        + [f"paper/figures/animation_{slug}.gif" for slug in TREE_SLUGS]
+        + ([SWITCHES_TABLE] if SLUGS else [])
+    )
 
 
 PAPER_TARGETS += readout_files()
@@ -71,7 +79,7 @@ def chapter_figures(wildcards=None):
 
 
 def chapter_tables(wildcards=None):
-    """Every LaTeX table of paper/tables (the best trees' rules included)."""
+    """Every LaTeX table of paper/tables (the best trees' rules and the switch table included)."""
     tables = [t for t in table_files() if t.startswith("paper/tables/") and t.endswith(".tex")]
     return tables + [f for f in readout_files() if f.endswith(".tex")]
 

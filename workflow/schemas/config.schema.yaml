@@ -25,6 +25,15 @@ properties:
       run folders under results/runs/ are read where they exist (as with partial, for these
       tables only), and their environments get sections like the main table's; missing runs
       are named in the chapter. Experiment names must differ from the main table's
+  sanity_checks:
+    type: array
+    items:
+      type: string
+    default: []
+    description: >
+      environments (as the chapter names them, e.g. CartPole-v1) that only check the pipeline:
+      their sections, tables and verdicts stay, but the discussion leaves them out of its
+      counts and of its reading of the hypothesis
   train:
     type: object
     additionalProperties: false

@@ -12,5 +12,6 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         alpha=snakemake.params.alpha,
         seed=snakemake.params.seed,
         curves_csv=snakemake.input.curves,
+        sanity_checks=snakemake.params.sanity_checks,
     )
     print(f"{len(numbers)} macros written to {snakemake.output[0]}")

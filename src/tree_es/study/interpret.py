@@ -363,6 +363,8 @@ def interpret_run(
 
 SWITCH_COLUMNS = [
     "env",
+    "slug",
+    "experiment",
     "label",
     "seed",
     "episodes",
@@ -379,9 +381,10 @@ SWITCH_COLUMNS = [
 
 
 def switch_table(summary: pd.DataFrame, runs_dir: str | Path, n_episodes: int | None = 10) -> pd.DataFrame:
-    """Per run of `summary` (experiment, env, label, seed): means over its first test episodes
-    of action switches, leaf switches, leaves and regions visited, plus the leaves used over
-    all of them and the busiest leaf's share: what the model classes do differently."""
+    """Per run of `summary` (experiment, env, label, seed; slug if it has one): means over its
+    first test episodes of action switches, leaf switches, leaves and regions visited, plus the
+    leaves used over all of them and the busiest leaf's share: what the model classes do
+    differently. tree_es.study.switches.switches_latex makes the chapter's table of it."""
     rows = []
     for r in summary.itertuples(index=False):
         run = Path(runs_dir) / str(r.experiment) / f"seed{int(r.seed)}"
@@ -391,6 +394,8 @@ def switch_table(summary: pd.DataFrame, runs_dir: str | Path, n_episodes: int | 
         rows.append(
             {
                 "env": r.env,
+                "slug": getattr(r, "slug", r.env),
+                "experiment": r.experiment,
                 "label": r.label,
                 "seed": int(r.seed),
                 "episodes": len(eps),

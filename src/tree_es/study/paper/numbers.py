@@ -16,7 +16,7 @@ docstring and docs/paper.md).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -411,9 +411,12 @@ def compute_numbers(
     alpha: float = 0.05,
     seed: int = 0,
     curves: pd.DataFrame | None = None,
+    sanity_checks: Sequence[str] = (),
 ) -> Macros:
     """Macro name (without backslash) -> LaTeX text, for every number the chapter uses
-    (`curves`: results/curves.csv, for `curve_macros`)."""
+    (`curves`: results/curves.csv, for `curve_macros`). Environments named in
+    `sanity_checks` (as the chapter names them, e.g. CartPole-v1) keep their sections and
+    verdicts but are left out of the counts of the discussion and of the hypothesis's reading."""
     everything = load_summary(summary)
     frame = main_runs(everything)
     used = runs_setup(everything)  # the machines the runs trained on, not the one running this
@@ -445,7 +448,10 @@ def compute_numbers(
             m.update(label_macros(e + label_macro(label), group[group["label"] == label], row))
         more, verdicts[env] = comparison_macros(e, env, m, summaries, improvements, tests)
         m.update(more)
-    m.update(across_macros(frame, discrete, verdicts))
+    checks = [env for env in verdicts if env in set(sanity_checks)]
+    evidence = {env: keys for env, keys in verdicts.items() if env not in checks}
+    m.update(across_macros(frame, [env for env in discrete if env not in checks], evidence))
+    m["SanityChecksReading"] = prose.sanity_checks_reading([texttt(env) for env in checks])
     m.update(growth_macros(everything))
     m.update(curve_macros(frame, curves))
     return m
@@ -466,11 +472,14 @@ def write_numbers(
     seed: int = 0,
     facts: Mapping[str, EnvFacts] | None = None,
     curves_csv: str | Path | None = None,
+    sanity_checks: Sequence[str] = (),
 ) -> Macros:
     """Write paper/generated/numbers.tex (one \\newcommand per number) and return the macros;
     without `curves_csv` the curves' sentences are empty."""
     curves = pd.read_csv(curves_csv) if curves_csv else None
-    numbers = compute_numbers(pd.read_csv(summary_csv), hardware, software, facts, reps, alpha, seed, curves)
+    numbers = compute_numbers(
+        pd.read_csv(summary_csv), hardware, software, facts, reps, alpha, seed, curves, sanity_checks
+    )
     out = Path(out_tex)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(format_macros(numbers, Path(summary_csv).as_posix()))

@@ -205,6 +205,18 @@ def hypothesis(readings: Sequence[str]) -> str:
     )
 
 
+def sanity_checks_reading(names: Sequence[str]) -> str:
+    """The discussion's sentence on the environments the config marks as sanity checks (LaTeX names)."""
+    if not names:
+        return ""
+    are = "is a sanity check" if len(names) == 1 else "are sanity checks"
+    return (
+        f"{join(list(names))} {are} of the pipeline (Section~\\ref{{sec:setup}}): "
+        f"{'its verdicts stand' if len(names) == 1 else 'their verdicts stand'} in the tables, "
+        "but they are left out of these counts and of the reading of the hypothesis."
+    )
+
+
 def seeds_reading(tests: pd.DataFrame, alpha: float) -> str:
     """Whether the seeds could reach significance at all, from significance.compare's rows."""
     n = len(tests)
