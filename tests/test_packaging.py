@@ -24,17 +24,39 @@ def _name(requirement: str) -> str:
     return re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9._-]+", requirement).group(0)).lower()  # type: ignore[union-attr]
 
 
-def lock_entries() -> dict[str, tuple[str, list[str]]]:
-    """name -> (pinned version, its sha256 hashes) of requirements.lock."""
+def lock_lines() -> list[re.Match]:
+    """Each entry of requirements.lock: groups name, extras (or None), version, the rest."""
     text = re.sub(r"\\\n\s*", " ", (ROOT / "requirements.lock").read_text())
-    out = {}
+    out = []
     for line in text.splitlines():
         line = line.split("#", 1)[0].strip()
         if line:
-            m = re.match(r"([A-Za-z0-9._-]+)==(\S+)(.*)", line)
+            m = re.match(r"([A-Za-z0-9._-]+)(?:\[([^\]]*)\])?==(\S+)(.*)", line)
             assert m, f"requirements.lock: not pinned with ==: {line[:80]}"
-            out[_name(m[1])] = (m[2], re.findall(r"--hash=sha256:([0-9a-f]{64})", m[3]))
+            out.append(m)
     return out
+
+
+def lock_entries() -> dict[str, tuple[str, list[str]]]:
+    """name -> (pinned version, its sha256 hashes) of requirements.lock."""
+    return {_name(m[1]): (m[3], re.findall(r"--hash=sha256:([0-9a-f]{64})", m[4])) for m in lock_lines()}
+
+
+def test_packages_required_with_extras_are_pinned_with_them() -> None:
+    """pip's hash-checking mode takes `markdown-it-py[linkify]` (textual's requirement) for an
+    unpinned one, and fails the install, unless the lock pins it with that extra."""
+    from packaging.requirements import Requirement
+
+    pinned = {_name(m[1]): set(filter(None, (m[2] or "").split(","))) for m in lock_lines()}
+    lacking = []
+    for dist in metadata.distributions():
+        for spec in dist.requires or []:
+            req = Requirement(spec)
+            if req.extras and _name(req.name) in pinned and (req.marker is None or "extra" not in str(req.marker)):
+                if not req.extras <= pinned[_name(req.name)]:
+                    lacking.append(f"{dist.metadata['Name']} needs {spec}")
+    assert not lacking, lacking
+    assert pinned["markdown-it-py"] == {"linkify"} and pinned["gymnasium"] == {"box2d"}
 
 
 def test_one_version_everywhere() -> None:

@@ -31,9 +31,9 @@ properties:
       type: string
     default: []
     description: >
-      environments (as the chapter names them, e.g. CartPole-v1) that only check the pipeline:
+      environments (as the chapter names them, e.g. `CartPole-v1`) that only check the pipeline:
       their sections, tables and verdicts stay, but the discussion leaves them out of its
-      counts and of its reading of the hypothesis
+      counts and of its reading of the hypothesis (the default config: CartPole-v1 and Acrobot-v1)
   train:
     type: object
     additionalProperties: false
