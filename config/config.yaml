@@ -10,11 +10,12 @@ experiments: config/experiments.tsv
 partial: false
 
 # Tables whose runs are reported but never trained by this config: their run folders under
-# results/runs/ are read where they exist (the walker study's and LunarLander's growth comparison's
-# results ship with the project; config/walker.yaml and --config experiments=config/growth_lander.tsv
-# train them). Missing runs are named in the chapter.
+# results/runs/ are read where they exist (the walker study's and the growth comparisons' results
+# ship with the project; config/walker.yaml, --config experiments=config/growth_lander.tsv and the
+# command in config/growth_walker.tsv train them). Missing runs are named in the chapter.
 shipped:
   - config/walker.tsv
+  - config/growth_walker.tsv
   - config/growth_lander.tsv
 
 # Environments that several models solve within a few generations: they check the pipeline,

@@ -1,13 +1,16 @@
 # The walker study: snakemake --cores 2 --configfile config/walker.yaml
-# BipedalWalker-v3 and its hardcore terrain: 5 models x 5 seeds (normal), 5 models x 3 seeds
-# (hardcore) and the growth comparison's 3 rules x 3 seeds (normal), 49 runs of 2 M training
-# steps on envpool with 2 workers: about 2 h 35 min on 2 cores (3.1 minutes per job, measured). Its results ship with the
-# project (results/runs/walker_*, hardcore_*), so the walker sections of the chapter, their
-# figures and the walker rollout are redrawn from them without retraining.
+# BipedalWalker-v3 and its hardcore terrain: 5 models x 5 seeds (normal) and 5 models x 3 seeds
+# (hardcore), 40 runs of 2 M training steps on envpool, two jobs at a time with one worker each
+# (config/README.md, "Budgets", for the measured time). Its results ship with the project
+# (results/runs/walker_*, hardcore_*), so the walker sections of the chapter, their figures and
+# the walker rollout are redrawn from them without retraining; the walker growth comparison
+# (config/growth_walker.tsv) is reported from its shipped runs.
 experiments: config/walker.tsv
+shipped: [config/growth_walker.tsv]
 
 train:
-  threads: 2          # envpool steps both cores' worth of envs per job
+  threads: 1          # one worker per job, two jobs at once: more throughput than one 2-worker
+                      # job at a time, same results (benchmarks/bench_jobs.py)
   mem_mb: 3000
   progress: 30
   runtime_factor: 2.0

@@ -1,4 +1,4 @@
-"""benchmarks/bench_fitness.py runs end to end in its quick mode (this checks that it works, not timings)."""
+"""The benchmarks run end to end in their quick modes (this checks that they work, not timings)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_fitness.py"
 
@@ -56,3 +58,31 @@ def test_the_schedule_bound_follows_the_row_sharing() -> None:
     code = f"import sys; sys.path.insert(0, {str(BENCH.parent)!r}); import bench_fitness as b; print(b.machine_ceiling(1, 0.02)[1])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and re.fullmatch(r"machine .* speedup \d+\.\d\d\n", out.stdout), out.stderr[-2000:]
+
+
+JOBS = BENCH.parent / "bench_jobs.py"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("envpool") is None, reason="the walker recipe trains on envpool")
+def test_quick_job_benchmark_runs_both_ways_and_finds_them_identical() -> None:
+    done = subprocess.run([sys.executable, str(JOBS), "--quick"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert re.search(r"B's throughput over A's: \d+\.\d\dx; results identical: True", done.stdout), done.stdout
+
+
+def test_job_benchmark_compares_run_folders_without_their_wall_clock(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("bench_jobs", JOBS)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    for name, wall, best in (("a", "1.5", "10"), ("b", "9.25", "10"), ("c", "1.5", "11")):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "log.csv").write_text(f"generation,wall_s,best\n1,{wall},{best}\n")
+        (run / "tree.json").write_text("{}")
+        (run / "eval.csv").write_text("seed,return\n")
+    assert bench.same_results(tmp_path / "a", tmp_path / "b")  # only the wall clock differs
+    assert not bench.same_results(tmp_path / "a", tmp_path / "c")  # a score differs
+    (tmp_path / "b" / "eval.csv").write_text("seed,return\n1,2.0\n")
+    assert not bench.same_results(tmp_path / "a", tmp_path / "b")  # the test episodes differ
