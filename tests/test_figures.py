@@ -432,3 +432,9 @@ def test_score_boxes_show_one_point_per_run_and_the_iqm(results):
     tl = data.summary[data.summary["label"] == "tree/linear"]["test_mean"]
     assert sorted(points[0].get_offsets()[:, 1]) == sorted(tl)
     assert [t.get_text() for t in ax.get_xticklabels()] == ["tree/linear", "mlp"]
+
+
+def test_the_tree_figure_names_a_single_leaf_as_such():
+    from tree_es.study.figures.tree import node_count
+
+    assert [node_count(n) for n in (1, 3, 15)] == ["1 node: a single leaf, no split", "3 nodes", "15 nodes"]

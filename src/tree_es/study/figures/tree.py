@@ -237,6 +237,11 @@ def tree_diagram(
     return fig
 
 
+def node_count(n: int) -> str:
+    """The size in the tree figure's title; a one-node tree is named for what it is."""
+    return "1 node: a single leaf, no split" if n == 1 else f"{n} nodes"
+
+
 def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
     """The best tree run of an environment (tree_es.study.aggregate.best_run) as a diagram."""
     from ...records import load_model
@@ -247,7 +252,7 @@ def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
     if run is not None and Path(run["path"], "tree.json").exists():
         model, meta = load_model(Path(run["path"], "tree.json"))
         tree, visits = model.tree, meta.get("visits")
-        size = f"{tree.n_nodes} nodes"
+        size = node_count(tree.n_nodes)
         if visits is not None:  # draw what acts on the test episodes (issue 7: pruned trees)
             tree, visits = prune_with_visits(tree, visits)
             if tree.n_nodes < model.tree.n_nodes:
