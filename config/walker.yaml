@@ -16,7 +16,8 @@ train:
   runtime_factor: 2.0
   steps_per_second:
     default: 10000
-    BipedalWalker-v3: 9000   # per worker, envpool (about 18,000 steps/s for a 2-worker job)
+    BipedalWalker-v3: 7000   # per worker, envpool: resources.runtime 11 min; 1-worker jobs two at a
+                             # time took 3.3-6.3 min each (2026-12-20)
 
 figures:
   grid_points: 200
