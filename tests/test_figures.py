@@ -438,3 +438,19 @@ def test_the_tree_figure_names_a_single_leaf_as_such():
     from tree_es.study.figures.tree import node_count
 
     assert [node_count(n) for n in (1, 3, 15)] == ["1 node: a single leaf, no split", "3 nodes", "15 nodes"]
+
+
+def test_a_long_legend_goes_under_the_panels_and_a_short_one_stays_inside():
+    import matplotlib.pyplot as plt
+
+    from tree_es.study.figures.common import LEGEND_INSIDE, legend
+
+    for n, inside in ((LEGEND_INSIDE, True), (LEGEND_INSIDE + 1, False)):
+        fig, ax = plt.subplots()
+        for i in range(n):
+            ax.plot([0, 1], [i, i], label=f"variant {i}")
+        legend(fig, ax)
+        assert (ax.get_legend() is not None) == inside and bool(fig.legends) != inside
+        shown = (ax.get_legend() or fig.legends[0]).get_texts()
+        assert [t.get_text() for t in shown] == [f"variant {i}" for i in range(n)]
+        plt.close(fig)

@@ -210,6 +210,19 @@ def new_figure(width: float = 6.0, height: float = 3.6, ncols: int = 1, **kw: An
     return plt.subplots(1, ncols, figsize=(width, height), squeeze=False, **kw)
 
 
+LEGEND_INSIDE = 6
+"""A legend of more entries goes under the panels, where it covers no curve."""
+
+
+def legend(fig, ax) -> None:
+    """`ax`'s legend: inside it (matplotlib's best spot) when short, else under the panels."""
+    handles, labels = ax.get_legend_handles_labels()
+    if len(labels) <= LEGEND_INSIDE:
+        ax.legend(loc="best")
+    else:
+        fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize="small")
+
+
 def note(fig, text: str | None) -> None:
     """A small grey footnote under the figure (missing runs)."""
     if text:

@@ -22,6 +22,7 @@ from .common import (
     curve_bands,
     empty,
     groups,
+    legend,
     missing_note,
     new_figure,
     note,
@@ -80,7 +81,7 @@ def _learning_curves(data: FigureData, slug: str | None, options: FigureOptions,
                 steps_axis(ax)
             ax.set_ylabel(ylabel)
             ax.yaxis.set_tick_params(labelleft=True)
-        axes[0, 1].legend(loc="best")
+        legend(fig, axes[0, 1])
     for ax, (_, _, panel) in zip(axes[0], CURVE_PANELS):
         ax.set_title(panel)
     level = f"{100 * (1 - options.alpha):.0f}%"
