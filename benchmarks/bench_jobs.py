@@ -3,9 +3,10 @@
     python benchmarks/bench_jobs.py             # about 8 minutes on 2 idle cores
     python benchmarks/bench_jobs.py --quick     # a minute; checks that it works, not timing
 
-Trains the same `--jobs` runs (seeds 1000, 1001, ...: tuning seeds) of the walker study's
-recipe (`config/walker.tsv`'s walker_tree_linear: envpool, running normalization, popsize 24,
-one episode per evaluation, warm growth) twice, as Snakemake would with `--cores 2`:
+Trains the same `--jobs` runs (seeds 1000, 1001, ...: tuning seeds) of a walker study recipe
+(`config/growth_walker.tsv`'s walker_growth_validation: linear leaves, envpool, running
+normalization, popsize 24, one episode per evaluation, growth on validation stagnation with
+warm restarts) twice, as Snakemake would with `--cores 2`:
 
 A. one job at a time with 2 workers (`threads: 2` in the config), then
 B. two jobs at a time with 1 worker each (`threads: 1`).
