@@ -29,11 +29,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from tree_es.records import WALL_COLUMNS
+
 RECIPE = [
     "--env", "BipedalWalker-v3", "--model", "tree", "--leaf", "linear", "--popsize", "24",
     "--episodes", "1", "--obs-scaling", "running", "--backend", "envpool", "--growth-restart", "warm",
 ]  # fmt: skip
-WALL = "wall_s"
 
 
 def train(out: Path, seed: int, workers: int, steps: int, test_episodes: int) -> subprocess.Popen:
@@ -55,7 +56,7 @@ def same_results(a: Path, b: Path) -> bool:
     """True when two run folders hold the same log (wall-clock column aside), tree and test episodes."""
     with (a / "log.csv").open() as fa, (b / "log.csv").open() as fb:
         rows_a, rows_b = list(csv.DictReader(fa)), list(csv.DictReader(fb))
-    strip = [[{k: v for k, v in r.items() if k != WALL} for r in rows] for rows in (rows_a, rows_b)]
+    strip = [[{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in rows] for rows in (rows_a, rows_b)]
     files = all((a / f).read_bytes() == (b / f).read_bytes() for f in ("tree.json", "eval.csv"))
     return strip[0] == strip[1] and files
 

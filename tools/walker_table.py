@@ -18,11 +18,6 @@ from tree_es.experiments import load_experiments
 RUNS = Path("results/runs")
 
 
-def _model(e) -> str:
-    cfg = e.config
-    return f"tree/{cfg.leaf}" if cfg.model == "tree" else cfg.model
-
-
 def rows(tables: list[str]) -> list[str]:
     """The markdown rows of the table, header first."""
     out = [
@@ -38,7 +33,7 @@ def rows(tables: list[str]) -> list[str]:
             done = ", ".join(str(s) for s, _ in recs)
             cells = [
                 f"`{e.name}`",
-                _model(e),
+                e.label,
                 f"{len(recs)} of {len(seeds)} (seeds {done})",
                 ", ".join(f"{r['test_mean']:.1f}" for _, r in recs),
                 ", ".join(str(r["n_nodes"]) for _, r in recs),
