@@ -273,6 +273,29 @@ def test_perceptron_pairs_only_runs_of_the_same_config(summary_csv):
     assert macros.perceptron_matches_linear(group[group["env"] == "CartPole-v1"]) == (1, 2)
 
 
+def test_trees_that_never_split_are_counted_and_named(summary_csv):
+    assert macros.compute_numbers(pd.read_csv(summary_csv), HARDWARE, SOFTWARE, FACTS, reps=50)[
+        "SingleLeafReading"
+    ] == ("Every final tree has at least one split.")
+    frame = pd.read_csv(summary_csv)
+    frame.loc[(frame["experiment"] == "pd_tree") & (frame["seed"] == 1), ["n_nodes", "depth"]] = [1, 0]
+    numbers = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50)
+    assert numbers["SingleLeafPendulumVOneTreeLinear"] == "1"
+    assert numbers["SingleLeafCartPoleVOneTreeLinear"] == "0"
+    assert numbers["SingleLeafReading"] == (
+        r"Of the 8 final trees, 1 is a single leaf that never split (1 of 2 on \texttt{Pendulum-v1}); "
+        "such a tree is its leaf's model alone, a constant, linear or perceptron policy, so on those "
+        "seeds a tree variant's score is evidence about its leaf model and not about splitting."
+    )
+    group = data.load_summary(frame)
+    pendulum = group[(group["env"] == "Pendulum-v1") & (group["label"] == "tree/linear")]
+    cart = group[(group["env"] == "CartPole-v1") & (group["label"] == "tree/linear")]
+    assert prose.label_sentence("P", "tree/linear", pendulum, False).endswith(
+        r"; \SingleLeafPTreeLinear of its \RunsPTreeLinear runs ended as a single leaf, with no split."
+    )
+    assert "SingleLeaf" not in prose.label_sentence("C", "tree/linear", cart, True)
+
+
 def _six_seeds(frame: pd.DataFrame, mlp: list[float]) -> pd.DataFrame:
     """The CartPole runs with 6 seeds per label (seeds 3-5 repeat 0-2), mlp scores replaced."""
     cart = frame[frame["env"] == "CartPole-v1"]

@@ -250,6 +250,22 @@ def perceptron_linear_reading(same: int, both: int) -> str:
     )
 
 
+def single_leaf_reading(counts: Mapping[str, tuple[int, int]]) -> str:
+    """Which final trees never split, as a sentence; `counts` maps an env's display name to
+    (single-leaf runs, tree runs). A single leaf is its leaf model alone (thesis sec. 2.1):
+    a constant, linear or perceptron policy, whose score says nothing about splitting."""
+    single = {env: c for env, c in counts.items() if c[0] > 0}
+    if not single:
+        return "Every final tree has at least one split."
+    k, n = sum(c[0] for c in single.values()), sum(c[1] for c in counts.values())
+    where = join([rf"{c[0]} of {c[1]} on {texttt(env)}" for env, c in single.items()])
+    return (
+        f"Of the {n} final trees, {k} {'is' if k == 1 else 'are'} a single leaf that never split ({where}); such a tree is "
+        "its leaf's model alone, a constant, linear or perceptron policy, so on those seeds a tree "
+        "variant's score is evidence about its leaf model and not about splitting."
+    )
+
+
 def pooled(group: pd.DataFrame) -> str:
     """`` (pooled over 4 experiments that vary init_depth and growth)`` when a label has several."""
     n = group["experiment"].nunique()
@@ -280,6 +296,8 @@ def label_sentence(e: str, label: str, g: pd.DataFrame, has_threshold: bool) -> 
             text += rf" (\MedianNodesPruned{el} once unvisited branches are pruned)"
         if "depth" in g.columns:
             text += rf" and a median depth of \MedianDepth{el}"
+        if (pd.to_numeric(g["n_nodes"], errors="coerce") == 1).any():
+            text += rf"; \SingleLeaf{el} of its \Runs{el} runs ended as a single leaf, with no split"
     if has_threshold and g["solved"].any() and budget.STEPS_TO_SOLVE in g.columns:
         text += (
             rf"; the solved runs needed a median of \MedianStepsToSolve{el} environment steps, "
