@@ -7,8 +7,9 @@ import os
 from snakemake.utils import min_version
 
 # BLAS threads: Snakemake itself sets OMP_NUM_THREADS, OPENBLAS_NUM_THREADS and MKL_NUM_THREADS
-# of every script job to the job's `threads` (train: config train.threads), so pycma's
-# eigendecomposition uses no more cores than the job has (docs/speed.md); nothing to set here.
+# of every script job to the job's `threads` (train: config train.threads); training pins BLAS
+# to one thread whatever they say (tree_es.blas), since splitting pycma's matrix products over
+# threads changes a run's files (docs/decisions.md, "One BLAS thread"); nothing to set here.
 min_version("8.0")
 
 

@@ -24,10 +24,6 @@ from .config import BACKENDS, ConfigError, Spec, TrainConfig, specs
 
 EXIT_USAGE = 2
 
-# one BLAS thread: pycma's eigendecomposition at large trees is faster single-threaded when
-# evaluation keeps the cores busy (docs/speed.md); set before numpy is first imported
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse's own convention)

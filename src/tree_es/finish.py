@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import blas
 from .config import TrainConfig
 from .fitness import Evaluator, episode_seeds
 from .models import model_from_dict
@@ -122,6 +123,7 @@ def _record(
         "label": config.label,
         "versions": versions(),
         "machine": machine(),
+        "blas": blas.info(),
         "git_commit": git_commit(),
         "workers": workers,
         "train_backend": backends[0],

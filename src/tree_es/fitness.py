@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import blas
 from .runners import Aborted, Control, EnvError, Episodes, RowSource, Runner, make_runner
 
 __all__ = ["PURPOSES", "Aborted", "EnvError", "Episodes", "Evaluator", "episode_seeds", "fitness"]
@@ -58,6 +59,7 @@ def _worker_init(
     wrappers: tuple = (),
 ) -> None:
     global _WORKER_RUNNER, _WORKER_COUNTER
+    blas.one_thread()  # inherited through the environment too; pinned again in case BLAS loaded first
     # a signal to the process group stops the evaluation through `control`, set by the parent
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
@@ -108,6 +110,7 @@ class Evaluator:
         wrappers: tuple = (),
     ) -> None:
         self.workers = max(1, int(workers))
+        blas.one_thread()  # results independent of the job's threads (tree_es.blas), workers included
         self.backend = backend
         ctx = multiprocessing.get_context("spawn")
         self.control = Control(ctx)
