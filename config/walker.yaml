@@ -1,7 +1,7 @@
 # The walker study: snakemake --cores 2 --configfile config/walker.yaml
 # BipedalWalker-v3 and its hardcore terrain: 5 models x 5 seeds (normal) and 5 models x 3 seeds
-# (hardcore), 40 runs of 2 M training steps on envpool, two jobs at a time with one worker each
-# (config/README.md, "Budgets", for the measured time). Its results ship with the project
+# (hardcore), 40 runs of 2 M training steps on envpool, two jobs at a time with one worker each:
+# 1 h 45 min on 2 cores from a fresh clone (2026-12-20; config/README.md, "Budgets"). Its results ship with the project
 # (results/runs/walker_*, hardcore_*), so the walker sections of the chapter, their figures and
 # the walker rollout are redrawn from them without retraining; the walker growth comparison
 # (config/growth_walker.tsv) is reported from its shipped runs.
@@ -17,7 +17,8 @@ train:
   steps_per_second:
     default: 10000
     BipedalWalker-v3: 7000   # per worker, envpool: resources.runtime 11 min; 1-worker jobs two at a
-                             # time took 3.3-6.3 min each (2026-12-20)
+                             # time took 3.8-9.4 min each (median 4.8) in the
+                             # end-to-end run of 2026-12-20
 
 figures:
   grid_points: 200
