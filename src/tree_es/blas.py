@@ -1,5 +1,5 @@
 """One BLAS thread in every process that trains or evaluates, so that a run's files do not
-depend on how many threads its job was given (the brief's "whatever the number of workers").
+depend on how many threads its job was given (README, "Reproducibility").
 
 OpenBLAS splits a matrix product over its threads, and the split changes the order of the
 sums. pycma's covariance update then differs in the last bits and CMA-ES drifts apart
