@@ -78,6 +78,11 @@ def column(group: pd.DataFrame, name: str) -> pd.Series:
     return group[name] if name in group.columns else pd.Series([math.nan] * len(group), dtype=float)
 
 
+def single_leaf(group: pd.DataFrame) -> np.ndarray:
+    """Which runs ended as a single leaf, a tree that never split (`n_nodes` 1), per row."""
+    return (pd.to_numeric(column(group, "n_nodes"), errors="coerce") == 1).to_numpy()
+
+
 # -- environment facts ---------------------------------------------------------------------
 
 

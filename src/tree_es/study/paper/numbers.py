@@ -54,6 +54,7 @@ from .data import (
     load_summary,
     median,
     runs_setup,
+    single_leaf,
     software_versions,
 )
 from .prose import BASELINE_NAMES, BASELINES, READINGS, VERDICTS, verdict
@@ -203,7 +204,7 @@ def label_macros(el: str, g: pd.DataFrame, row: pd.Series) -> Macros:
         f"MedianNodes{el}": fmt_number(median(column(g, "n_nodes")), 0),
         f"MedianNodesPruned{el}": fmt_number(median(column(g, "n_nodes_pruned")), 0),
         f"MedianDepth{el}": fmt_number(median(column(g, "depth")), 0),
-        f"SingleLeaf{el}": str(int((_numeric(column(g, "n_nodes")) == 1).sum())),
+        f"SingleLeaf{el}": str(int(single_leaf(g).sum())),
         f"MedianWeights{el}": fmt_int(median(column(g, "n_weights"))),
         f"RunHours{el}": fmt_number(_numeric(g["wall_s"]).sum() / 3600, 2),
     }
@@ -311,8 +312,7 @@ def across_macros(frame: pd.DataFrame, discrete: list[str], verdicts: Mapping[st
         "MedianNodesTrees": fmt_number(median(column(trees, "n_nodes")), 0),
         "MaxNodesTrees": fmt_number(_numeric(column(trees, "n_nodes")).max(), 0),
     }
-    single = (_numeric(column(trees, "n_nodes")) == 1).to_numpy()
-    envs = trees["env_key"].to_numpy()
+    single, envs = single_leaf(trees), trees["env_key"].to_numpy()
     m["SingleLeafReading"] = prose.single_leaf_reading(
         {env: (int(single[envs == env].sum()), int((envs == env).sum())) for env in pd.unique(envs)}
     )

@@ -17,7 +17,7 @@ from ...config import TrainConfig
 from .. import budget
 from ..aggregate import TREE_PREFIX
 from ..latex import MISSING, fmt_int, fmt_steps, isnan, join, label_macro, tex_escape, textsf, texttt
-from .data import as_bool, column, labels_in_order, median
+from .data import as_bool, column, labels_in_order, median, single_leaf
 
 BASELINES = ("linear", "mlp")
 BASELINE_NAMES = {"linear": "the linear policy", "mlp": "the MLP"}
@@ -296,7 +296,7 @@ def label_sentence(e: str, label: str, g: pd.DataFrame, has_threshold: bool) -> 
             text += rf" (\MedianNodesPruned{el} once unvisited branches are pruned)"
         if "depth" in g.columns:
             text += rf" and a median depth of \MedianDepth{el}"
-        if (pd.to_numeric(g["n_nodes"], errors="coerce") == 1).any():
+        if single_leaf(g).any():
             text += rf"; \SingleLeaf{el} of its \Runs{el} runs ended as a single leaf, with no split"
     if has_threshold and g["solved"].any() and budget.STEPS_TO_SOLVE in g.columns:
         text += (
