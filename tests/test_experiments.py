@@ -3,12 +3,14 @@ and the files generated from TrainConfig (row schema, config/README.md) kept cur
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
 import pytest
 
 from tree_es.config import ConfigError, TrainConfig
-from tree_es.experiments import FIRST_SEED, generated_files, load_experiments
+from tree_es.experiments import FIRST_SEED, generated_files, load_experiments, stale_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -104,3 +106,46 @@ def test_a_stale_generated_file_is_reported(tmp_path, monkeypatch):
     monkeypatch.setattr(experiments, "SCHEMA_PATH", stale)
     monkeypatch.setattr(experiments, "README_PATH", ROOT / "config" / "README.md")
     assert experiments.main(["--check"]) == 1 and stale.read_text() == "properties: {}\n"
+
+
+def _record(folder: Path, config: TrainConfig | dict) -> None:
+    folder.mkdir(parents=True)
+    data = config.to_dict() if isinstance(config, TrainConfig) else config
+    (folder / "run.json").write_text(json.dumps({"config": data, "test_mean": 1.0}))
+
+
+def test_stale_runs_names_each_run_whose_recorded_config_is_not_its_rows(tmp_path):
+    path = _table(tmp_path, "a\tCartPole-v1\t\ttree\tlinear\t3\t8\t1e5")
+    (row,) = load_experiments(path)
+    runs_dir = tmp_path / "runs"
+    _record(runs_dir / "a/seed100", row.run_config(100))  # as the row says
+    _record(runs_dir / "a/seed101", dataclasses.replace(row.run_config(101), popsize=6, episodes=3))
+    (runs_dir / "a/seed102").mkdir()
+    (runs_dir / "a/seed102/run.json").write_text("[1, 2]")  # no config in it; seed 103 is not a run of the row
+    _record(runs_dir / "a/seed103", TrainConfig())
+    where = f"{path}, line 3 (experiment 'a')"
+    assert stale_runs([row], runs_dir) == [
+        f"{runs_dir}/a/seed101/run.json: trained with episodes 3 (row: {TrainConfig().episodes}), popsize 6 (row: 8); "
+        + where,
+        f"{runs_dir}/a/seed102/run.json: no config recorded (not a run.json of tree-es); {where}",
+    ]
+    fields = row.run_config(100).to_dict()
+    del fields["wrappers"]  # a run.json from before a field existed does not have its setting
+    (runs_dir / "a/seed100/run.json").write_text(json.dumps({"config": fields}))
+    assert (
+        stale_runs([row], runs_dir)[0]
+        == f"{runs_dir}/a/seed100/run.json: trained with wrappers None (row: []); {where}"
+    )
+
+
+def test_the_shipped_runs_were_trained_with_their_rows_settings():
+    """Every run folder the default and walker configs ship and report (config `shipped` and the
+    walker study's own table) holds the config its row gives now."""
+    import yaml
+
+    tables = {"config/walker.tsv"}
+    for name in ("config.yaml", "walker.yaml"):
+        tables |= set(yaml.safe_load((ROOT / "config" / name).read_text())["shipped"])
+    rows = [e for t in sorted(tables) for e in load_experiments(ROOT / t)]
+    assert {e.name for e in rows} >= {"walker_tree_linear", "walker_growth_cold", "lander_growth_warm"}
+    assert stale_runs(rows, ROOT / "results/runs") == []

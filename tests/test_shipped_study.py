@@ -122,6 +122,25 @@ def test_a_name_in_the_main_and_a_shipped_table_stops_snakemake(work):
     assert "experiment 'cartpole_mlp' is in both config/experiments_test.tsv and config/clash.tsv (shipped)" in out
 
 
+def test_a_shipped_run_whose_row_changed_stops_snakemake_before_any_job(work):
+    table = work / "config/shipped.tsv"
+    table.write_text(
+        SHIPPED_TSV.replace(
+            "shipped_tree\tAcrobot-v1\ttree\tlinear\t2\t6", "shipped_tree\tAcrobot-v1\ttree\tlinear\t2\t7"
+        )
+    )
+    try:
+        result = snakemake(work, "-n", *CONFIG)
+    finally:
+        table.write_text(SHIPPED_TSV)
+    out = result.stdout + result.stderr
+    assert result.returncode != 0 and "Job stats" not in out
+    assert (
+        "results/runs/shipped_tree/seed100/run.json: trained with popsize 6 (row: 7); config/shipped.tsv, line 2 "
+        "(experiment 'shipped_tree')" in out
+    )
+
+
 def test_the_main_table_listed_as_shipped_is_trained(work):
     (work / "config/self.yaml").write_text(f"shipped:\n  - {TEST_TABLE}\n")
     result = snakemake(work, "-n", "--configfile", "config/test.yaml", "config/self.yaml", "--forcerun", "aggregate")

@@ -325,6 +325,32 @@ def runs(experiments: list[Experiment]) -> list[tuple[str, int]]:
     return [run for e in experiments for run in e.runs()]
 
 
+def stale_runs(experiments: list[Experiment], runs_dir: str | Path = "results/runs") -> list[str]:
+    """The run folders of these rows whose run.json records another config than the row gives
+    now, one line each naming the folder, every differing key (recorded and row values) and the
+    row. Shipped runs are reported, never retrained, so a row edited after its runs were
+    trained would otherwise be reported with settings its runs did not have."""
+    out = []
+    for e in experiments:
+        for name, seed in e.runs():
+            path = Path(runs_dir) / name / f"seed{seed}" / "run.json"
+            if not path.exists():
+                continue
+            row = f"{e.source}, line {e.line} (experiment {e.name!r})"
+            try:
+                recorded = json.loads(path.read_text())["config"]
+                keys = set(recorded)
+            except (OSError, ValueError, KeyError, TypeError):
+                out.append(f"{path}: no config recorded (not a run.json of tree-es); {row}")
+                continue
+            want = e.run_config(seed).to_dict()
+            differ = sorted(k for k in keys | set(want) if recorded.get(k) != want.get(k))
+            if differ:
+                what = ", ".join(f"{k} {recorded.get(k)!r} (row: {want.get(k)!r})" for k in differ)
+                out.append(f"{path}: trained with {what}; {row}")
+    return out
+
+
 # ---- generated files ------------------------------------------------------------------------
 def table_schema() -> dict[str, Any]:
     """The JSON schema of one parsed row of the table, generated from the columns' Specs."""

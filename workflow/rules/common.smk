@@ -8,7 +8,7 @@ from pathlib import Path
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 from tree_es.config import ConfigError
-from tree_es.experiments import env_display, load_experiments, runs
+from tree_es.experiments import env_display, load_experiments, runs, stale_runs
 from tree_es.validate import check_under
 from tree_es.study.codehash import code_hash
 from tree_es.study.figures import env_runs, figure_stems
@@ -55,6 +55,13 @@ def _load_shipped(paths):
 
 SHIPPED_TABLES = _shipped_tables()
 SHIPPED = _load_shipped(SHIPPED_TABLES)
+# shipped runs are never retrained here: one whose row changed since would be reported with
+# settings it was not trained with, so stop before any job and name it
+if _stale := stale_runs(SHIPPED):
+    raise WorkflowError(
+        "shipped runs were trained with other settings than their rows give now; restore the row, "
+        "or retrain them (with their table as `experiments`):\n" + "\n".join(_stale)
+    )
 SHIPPED_RUNS = runs(SHIPPED)
 # Shipped rows with at least one run folder: they get figures, tables and rollouts; the
 # others only their lines in results/missing.csv (and the chapter's missing-runs notes).
