@@ -188,10 +188,9 @@ def config_diff(fingerprint: Any, config: TrainConfig) -> str:
         old = json.loads(fingerprint)
     except (TypeError, json.JSONDecodeError):
         return "unknown"
-    new = config.to_dict()
     if not isinstance(old, dict):
         return "unknown"
-    return ", ".join(sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))) or "none"
+    return ", ".join(config.differs_from(old)) or "none"
 
 
 def move_aside(path: Path) -> Path:

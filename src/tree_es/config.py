@@ -324,6 +324,12 @@ class TrainConfig:
         except ConfigError as err:
             raise ConfigError(f"{where}: {err}") from None
 
+    def differs_from(self, recorded: dict[str, Any]) -> list[str]:
+        """The keys in which a recorded config dict (a run.json's, a checkpoint's) differs from
+        this config's `to_dict`, sorted; keys missing on either side count as different."""
+        mine = self.to_dict()
+        return sorted(k for k in set(recorded) | set(mine) if recorded.get(k) != mine.get(k))
+
     def fingerprint(self) -> str:
         """Stable JSON of the fields that define the run's results (used by checkpoints)."""
         return json.dumps(self.to_dict(), sort_keys=True)

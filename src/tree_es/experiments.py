@@ -339,13 +339,13 @@ def stale_runs(experiments: list[Experiment], runs_dir: str | Path = "results/ru
             row = f"{e.source}, line {e.line} (experiment {e.name!r})"
             try:
                 recorded = json.loads(path.read_text())["config"]
-                keys = set(recorded)
-            except (OSError, ValueError, KeyError, TypeError):
+                config = e.run_config(seed)
+                differ = config.differs_from(recorded)
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
                 out.append(f"{path}: no config recorded (not a run.json of tree-es); {row}")
                 continue
-            want = e.run_config(seed).to_dict()
-            differ = sorted(k for k in keys | set(want) if recorded.get(k) != want.get(k))
             if differ:
+                want = config.to_dict()
                 what = ", ".join(f"{k} {recorded.get(k)!r} (row: {want.get(k)!r})" for k in differ)
                 out.append(f"{path}: trained with {what}; {row}")
     return out
