@@ -119,6 +119,9 @@ def test_fingerprint_follows_the_learning_side_source(tmp_path: Path) -> None:
         f.write("\n")
     changed = source_fingerprint(copy)
     assert re.fullmatch(r"[0-9a-f]{16}", changed) and changed != package_fingerprint()
+    with (copy / "_step.c").open("a") as f:  # the step kernel runs in training too
+        f.write("\n")
+    assert source_fingerprint(copy) not in (changed, package_fingerprint())
 
 
 def test_setup_summary_collects_machines_and_versions() -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -27,7 +28,16 @@ import numpy as np
 from .functions import sigmoid
 from .tree import Tree
 
+kernel: ModuleType | None  # the C step kernel (src/tree_es/_step.c), built by `pip install -e .` where a compiler is
+try:
+    from . import _step as kernel
+except ImportError:  # pragma: no cover - depends on the install
+    kernel = None
+
 _add_reduce = np.add.reduce
+#: `BatchedTree.act` action modes: the outputs as they are, argmax (int32), clip into bounds (float32)
+RAW, ARGMAX, CLIP = 0, 1, 2
+_ACT_DTYPES = {ARGMAX: np.int32, CLIP: np.float32}
 
 
 @dataclass(frozen=True)
@@ -79,6 +89,9 @@ class _Structure:
     leaf_b: np.ndarray  # (n_leaves, n_outputs) biases (linear leaves; empty for constant)
     route: np.ndarray  # (n_splits + 1, n_leaves): see `_structure`
     path: np.ndarray  # (n_leaves, n_nodes) int64: 1 for every node on the leaf's path
+    left: np.ndarray  # (n_nodes,) int64 pre-order children, -1 at leaves (for the C kernel's walk)
+    right: np.ndarray
+    pos: np.ndarray  # (n_nodes,) int64: each node's index among the splits, or among the leaves
 
 
 @functools.lru_cache(maxsize=128)
@@ -118,9 +131,12 @@ def _structure(layout: TreeLayout) -> _Structure:
             else:
                 route[split_pos[p], k] = -1.0
             child = p
-    for arr in (splits, leaves, split_w, split_b, leaf_w, leaf_b, route, path):
+    pos = np.zeros(n, dtype=np.int64)
+    pos[splits], pos[leaves] = np.arange(splits.size), np.arange(leaves.size)
+    left_a, right_a = np.asarray(left, dtype=np.int64), np.asarray(right, dtype=np.int64)
+    for arr in (splits, leaves, split_w, split_b, leaf_w, leaf_b, route, path, left_a, right_a, pos):
         arr.setflags(write=False)
-    return _Structure(splits, leaves, split_w, split_b, leaf_w, leaf_b, route, path)
+    return _Structure(splits, leaves, split_w, split_b, leaf_w, leaf_b, route, path, left_a, right_a, pos)
 
 
 class BatchedTree:
@@ -136,13 +152,24 @@ class BatchedTree:
         self._st = st
         self.splits, self.leaves = st.splits, st.leaves
         # gathered once per population: contiguous per-row blocks of coefficients and biases
-        self.split_w = weights[:, st.split_w]  # (P, n_splits, d)
-        self.split_b = weights[:, st.split_b]  # (P, n_splits)
-        self.leaf_w = weights[:, st.leaf_w]  # (P, n_leaves, a, d) or (P, n_leaves, a)
-        self.leaf_b = weights[:, st.leaf_b]  # (P, n_leaves, a) or empty
+        # (C-contiguous, as the kernel needs; numpy's sums over the last axis are the same)
+        self.split_w = np.ascontiguousarray(weights[:, st.split_w])  # (P, n_splits, d)
+        self.split_b = np.ascontiguousarray(weights[:, st.split_b])  # (P, n_splits)
+        self.leaf_w = np.ascontiguousarray(weights[:, st.leaf_w])  # (P, n_leaves, a, d) or (P, n_leaves, a)
+        self.leaf_b = np.ascontiguousarray(weights[:, st.leaf_b])  # (P, n_leaves, a) or empty
         self._buffers()
 
     def _buffers(self) -> None:
+        st, lay = self._st, self.layout
+        # the kernel's arguments (`_step.act`'s tree up to `linear`), and its scratch outputs
+        self._tree = (
+            *(lay.n_outputs, st.splits.size, st.leaves.size, lay.n_nodes, st.left, st.right, st.pos),
+            *(self.split_w, self.split_b, self.leaf_w, self.leaf_b, lay.leaf != "constant"),
+        )
+        self._out: np.ndarray | None = None if kernel is None else np.empty((self.P, lay.n_outputs))
+        self._numpy = False  # numpy's buffers (`_numpy_buffers`) are made on first use
+
+    def _numpy_buffers(self) -> None:
         n_leaves = self.leaves.size
         # each row's leaves as one flat axis: row r's leaf k is entry r * n_leaves + k, so the
         # reached leaves are one `take` (cheaper than indexing two axes)
@@ -152,6 +179,7 @@ class BatchedTree:
         # decision buffer: one column per split plus the constant 1.0 column of `route`
         self._decisions = np.ones((self.P, self.splits.size + 1))
         self._split_decisions = self._decisions[:, :-1]
+        self._numpy = True
 
     def take(self, rows: np.ndarray) -> BatchedTree:
         """The same structure with the weight vectors of `rows` only (indices or a boolean mask)."""
@@ -163,6 +191,25 @@ class BatchedTree:
         new._buffers()
         return new
 
+    def keep(self, rows: np.ndarray) -> BatchedTree:
+        """The weight vectors where the boolean mask `rows` is true: in place, moved to the front
+        of this tree's arrays, where the kernel is built (a lockstep owns its tree), else `take`."""
+        if kernel is None:
+            return self.take(rows)
+        return self.trim(kernel.compact(self.P, rows, (self.split_w, self.split_b, self.leaf_w, self.leaf_b)))
+
+    def trim(self, m: int) -> BatchedTree:
+        """Keep the first m weight vectors (after the kernel moved the kept ones there)."""
+        self.split_w, self.split_b, self.leaf_w, self.leaf_b = (
+            self.split_w[:m],
+            self.split_b[:m],
+            self.leaf_w[:m],
+            self.leaf_b[:m],
+        )
+        self.P = m
+        self._buffers()
+        return self
+
     def leaf_positions(self, X: np.ndarray) -> np.ndarray:
         """Index among the leaves (left to right = pre-order) of the leaf each row of X reaches."""
         return self._positions(np.asarray(X, dtype=np.float64)[:, None, :])
@@ -170,6 +217,8 @@ class BatchedTree:
     def _positions(self, Xb: np.ndarray) -> np.ndarray:
         if not self.splits.size:
             return np.zeros(self.P, dtype=np.intp)
+        if not self._numpy:
+            self._numpy_buffers()
         # (w * x).sum(-1) + bias, the order of operations of Linear.forward; np.add.reduce is
         # what ndarray.sum calls, minus its Python wrapper
         s = _add_reduce(self.split_w * Xb, -1)
@@ -185,6 +234,8 @@ class BatchedTree:
         """Leaf outputs for every row: (P, n_inputs) -> (P, n_outputs); adds path visits to `counts`."""
         Xb = np.asarray(X, dtype=np.float64)[:, None, :]
         pos = self._positions(Xb)
+        if not self._numpy:
+            self._numpy_buffers()
         if counts is not None:
             counts += self._st.path[pos]
         at = self._first + pos
@@ -194,6 +245,42 @@ class BatchedTree:
         out += self._flat_b.take(at, axis=0)
         if self.layout.leaf == "perceptron":
             out = sigmoid(out)
+        return out
+
+    def act(
+        self,
+        X: np.ndarray,
+        counts: np.ndarray | None = None,
+        mode: int = RAW,
+        low: np.ndarray | None = None,
+        high: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """`forward` and an action map in one call of the C kernel where it is built (else numpy):
+        RAW gives the outputs (P, n_outputs), ARGMAX their argmax as int32 (P,), CLIP the
+        outputs clipped into [low, high] as float32 (P, n_outputs) (np.maximum, np.minimum,
+        the cast). Perceptron leaves get their sigmoid in numpy. Bit for bit equal to `forward`
+        followed by that map (tests/test_step_kernel.py)."""
+        if kernel is None:
+            out = self.forward(X, counts)
+        else:
+            perceptron = self.layout.leaf == "perceptron"
+            if mode == RAW or perceptron:  # the outputs are returned or mapped here: a new array
+                out, acts, kernel_mode = np.empty((self.P, self.layout.n_outputs)), None, RAW
+            else:  # the kernel maps the outputs itself
+                assert self._out is not None  # made where the kernel is built
+                out, kernel_mode = self._out, mode
+                acts = np.empty((self.P, self.layout.n_outputs) if mode == CLIP else self.P, _ACT_DTYPES[mode])
+            X = np.ascontiguousarray(X, dtype=np.float64)
+            kernel.act(self.P, self.layout.n_inputs, X, (*self._tree, counts, out, kernel_mode, low, high, acts))
+            if acts is not None:
+                return acts
+            if perceptron:
+                out = sigmoid(out)
+        if mode == ARGMAX:
+            return out.argmax(axis=-1).astype(np.int32)
+        if mode == CLIP:
+            assert low is not None and high is not None  # CLIP needs bounds
+            return np.minimum(np.maximum(out, low), high).astype(np.float32)
         return out
 
     def count_path(self, leaf: np.ndarray, counts: np.ndarray) -> None:

@@ -146,9 +146,10 @@ def setup_summary(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
 
 
 def source_fingerprint(root: Path) -> str:
-    """SHA-256 (16 hex digits) of the .py files under `root`, `study/` left out, by path and content."""
+    """SHA-256 (16 hex digits) of the .py and .c files (the step kernel's source) under `root`,
+    `study/` left out, by path and content."""
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
+    for path in sorted([*root.rglob("*.py"), *root.rglob("*.c")]):
         rel = path.relative_to(root)
         if "study" in rel.parts or "__pycache__" in rel.parts:
             continue

@@ -36,10 +36,11 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled import kernel
 from ..config import ConfigError
 from ..policy import make_env
 from .base import Runner
-from .lockstep import Episodes, Lockstep, RowSource
+from .lockstep import Episodes, Lockstep, RowSource, keep_rows
 
 #: (gymnasium id, env_kwargs) -> envpool id, for the tasks whose twins we checked (spaces,
 #: time limits); env_kwargs are given as sorted (key, value) tuples
@@ -177,9 +178,7 @@ class EnvpoolRunner(Runner):
                 lane.send()
             while lanes:
                 for lane in list(lanes):
-                    if lane.finish():
-                        lane.send()
-                    else:
+                    if not lane.step():
                         lanes.remove(lane)
         finally:
             for lane in lanes:  # after an error (e.g. `Aborted`): collect the steps in flight
@@ -204,29 +203,57 @@ class _Lane:
         self.ids = np.arange(rows.size, dtype=np.int32)  # the live rows' pool envs, sorted like loop.live
         self._send, self._recv = step_calls(self.pool)
         self.pending = False
+        self.sent: np.ndarray | None = None  # the actions of the step in flight (`_start`)
         loop.join(rows)
 
     def send(self) -> None:
         """Compute the live rows' actions and start their step."""
-        self._send(self.ids, self.loop.actions(self.obs))
+        self._start(self.loop.actions(self.obs))
+
+    def _start(self, acts: np.ndarray) -> None:
+        """Send the live rows' actions, and hold them until the step is back. A safeguard:
+        envpool's source wraps the sent arrays' memory without a reference (`NumpyToArray` in
+        envpool/core/py_envpool.h) for threads that step after `_send` returns, and a freed
+        array's memory goes to the next numpy array of its size. Not seen to matter with 1.2.5:
+        with the actions freed and their memory refilled at once, 2-group runs still equaled
+        1-group runs (60 repeats, 2026-12-20)."""
+        self._send(self.ids, acts)
+        self.sent = acts
         self.pending = True
 
-    def finish(self) -> bool:
-        """Wait for the step, book it; whether rows are still live."""
+    def step(self) -> bool:
+        """Wait for the step, book it and send the next one; whether rows are still live. A step
+        that ends no row is booked and acted on in one kernel call (`Lockstep.fast_step`)."""
         self.pending = False
-        got, o, r, done = self._recv()
-        if (got != self.ids).any():  # a sync pool answers in send order; in case not, reorder
+        got, o, r, done, trunc = self._recv()
+        fast = self.loop.fast_step(got, self.ids, o, r, done, trunc)
+        if fast is not None:
+            self.obs, acts, m = fast
+            if m < self.ids.size:  # rows ended: the kernel moved the others' ids to the front
+                self.ids = self.ids[:m]
+            if not m:
+                return False
+            self._start(acts)
+            return True
+        if self.finish(got, o, r, done, trunc):
+            self.send()
+            return True
+        return False
+
+    def finish(self, got: np.ndarray, o: np.ndarray, r: np.ndarray, done: np.ndarray, trunc: np.ndarray) -> bool:
+        """Book a step the long way; whether rows are still live."""
+        ended = _ended(got, self.ids, done, trunc)
+        if ended is None:  # a sync pool answers in send order; in case not, reorder
             at = np.searchsorted(self.ids, got)
-            o2, r2, done2 = np.empty_like(o), np.empty_like(r), np.empty_like(done)
-            o2[at], r2[at], done2[at] = o, r, done
-            o, r, done = o2, r2, done2
+            o2, r2, ended2 = np.empty_like(o), np.empty_like(r), np.empty(done.shape, dtype=bool)
+            o2[at], r2[at], ended2[at] = o, r, done | trunc
+            o, r, ended = o2, r2, ended2.nonzero()[0]
         obs = o.astype(np.float64)
-        keep = self.loop.end_step(obs, r, done.nonzero()[0])  # float32 rewards add exactly to float64
+        keep = self.loop.end_step(obs, r, ended)  # float32 rewards add exactly to float64
         if keep is None:
             self.obs = obs
         else:
-            self.ids = self.ids[keep]
-            self.obs = obs[keep]
+            self.ids, self.obs = keep_rows(keep, (self.ids, obs))
         return self.ids.size > 0
 
     def drain(self) -> None:
@@ -236,8 +263,22 @@ class _Lane:
             self._recv()
 
 
+def _ended(got: np.ndarray, ids: np.ndarray, done: np.ndarray, trunc: np.ndarray) -> Any:
+    """The positions of the rows whose episode ended (done or truncated), or None if the pool
+    answered for other envs or in another order than `ids` (one call of the C kernel where
+    built and the arrays are envpool's int32 ids and bool flags)."""
+    if kernel is not None and got.dtype == ids.dtype == _INT32 and done.dtype == trunc.dtype == _BOOL:
+        return kernel.ended(ids.size, got, ids, done, trunc)
+    if got.shape != ids.shape or (got != ids).any():
+        return None
+    return (done | trunc).nonzero()[0]
+
+
+_INT32, _BOOL = np.dtype(np.int32), np.dtype(np.bool_)
+
+
 def step_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Callable[[], tuple]]:
-    """`send(env ids, actions)` and `recv() -> (env ids, obs, rewards, ended)` of a pool:
+    """`send(env ids, actions)` and `recv() -> (env ids, obs, rewards, done, truncated)` of a pool:
     the flat calls where the pool's layout allows them, else the public ones."""
     return _flat_calls(pool) or _public_calls(pool)
 
@@ -247,8 +288,8 @@ def _flat_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Ca
 
     Its public `send`/`recv` convert between the flat state list and gymnasium's tuple and
     dicts on every step (about 15-20 us). Here the actions already have the pool's dtype
-    (the conversion `send` would make) and `ended` is done | trunc (= gymnasium's
-    terminated | truncated); tests/test_envpool.py checks both give the same episodes.
+    (the conversion `send` would make), and done and trunc are gymnasium's terminated and
+    truncated; tests/test_envpool.py checks both give the same episodes.
     """
     keys = list(pool._state_keys)
     needed = ("info:env_id", "obs", "reward", "done", "trunc")
@@ -266,7 +307,7 @@ def _flat_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Ca
 
     def recv() -> tuple:
         s = raw_recv()
-        return s[i_id], s[i_obs], s[i_rew], s[i_done] | s[i_trunc]
+        return s[i_id], s[i_obs], s[i_rew], s[i_done], s[i_trunc]
 
     return send, recv
 
@@ -279,6 +320,6 @@ def _public_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], 
 
     def recv() -> tuple:
         o, r, terminated, truncated, info = pool.recv(reset=False, return_info=True)
-        return info["env_id"], o, r, terminated | truncated
+        return info["env_id"], o, r, terminated, truncated
 
     return send, recv

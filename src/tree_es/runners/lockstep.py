@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled import ARGMAX, CLIP, RAW, TreeLayout, kernel
 from ..models import batched
 from ..policy import Adapter
 
@@ -191,6 +192,17 @@ class Lockstep:
         self.policy: Any = None
         self.inputs = _input_map(adapter)
         self.to_actions = _action_map(adapter, act_dtype, arrays)
+        # trees act through `BatchedTree.act` (one call of the C kernel where built), which
+        # also maps the outputs to actions where that map is an argmax or a float32 clip
+        self.tree = isinstance(layout, TreeLayout)
+        self.mode, self.low, self.high = _kernel_map(adapter, act_dtype, arrays) if self.tree else (RAW, None, None)
+        self.listed = self.mode == ARGMAX and not arrays  # gymnasium's discrete envs take Python ints
+        # `fast_step`: the kernel maps the outputs and the observations are the inputs
+        leaf = getattr(layout, "leaf", "")
+        self.fast = kernel is not None and self.mode != RAW and leaf != "perceptron" and self.inputs is _identity
+        self._fast: tuple | None = None  # `_fast_args`, until rows end or join
+        self._results = (self.returns, self.lengths, self.counts, self.obs_sum, self.obs_sq)
+        self._ctl = None if control is None else (control._stop, control._steps, control._limit)
 
     def join(self, rows: np.ndarray) -> None:
         """Rows that start an episode now; they go after the live rows."""
@@ -209,6 +221,7 @@ class Lockstep:
             self._live_sum = np.concatenate([self._live_sum, fresh])
             self._live_sq = np.concatenate([self._live_sq, fresh])
         self.policy = None
+        self._fast = None
 
     def twin(self) -> Lockstep:
         """A second lockstep writing into the same results, with its own live rows, step count
@@ -220,6 +233,7 @@ class Lockstep:
             new._live_counts = self._live_counts[:0]
         new._live_sum, new._live_sq = self._live_sum[:0], self._live_sq[:0]
         new.policy = None
+        new._fast = None
         return new
 
     @property
@@ -232,9 +246,73 @@ class Lockstep:
         if self.policy is None:
             self.policy = batched(self.layout, self.weights[self.live])
         if self.obs_sum is not None:
-            self._live_sum += obs
-            self._live_sq += obs * obs
-        return self.to_actions(self.policy.forward(self.inputs(obs), self._live_counts))
+            if kernel is None:
+                self._live_sum += obs
+                self._live_sq += obs * obs
+            else:
+                kernel.add_moments(obs.size, self._live_sum, self._live_sq, obs)
+        if not self.tree:
+            return self.to_actions(self.policy.forward(self.inputs(obs), self._live_counts))
+        out = self.policy.act(self.inputs(obs), self._live_counts, self.mode, self.low, self.high)
+        if self.mode == RAW:
+            return self.to_actions(out)
+        return out.tolist() if self.listed else out
+
+    def fast_step(
+        self,
+        got: np.ndarray,
+        ids: np.ndarray,
+        obs: np.ndarray,
+        rewards: np.ndarray,
+        done: np.ndarray,
+        trunc: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """`end_step` and the next `actions` in one call of the kernel (`_step.step`), for a pool's
+        step: the pool answered for `ids` in order (`got`), nothing is non-finite and the step
+        limit is not reached. The rows that ended are booked and the live arrays, `ids`
+        included, keep the others in place. Returns the float64 observations and the actions of
+        the m rows that go on, and m; or None (nothing booked: take the long way). Same
+        arithmetic, same results as the long way (tests/test_step_kernel.py)."""
+        args = self._fast if self._fast is not None else self._fast_args()
+        if args is None or (self.limit and self.t + 1 - self.start[0] >= self.limit):
+            return None
+        tree, moments, shape, dtype = args
+        n = self.live.size
+        obs64, acts = np.empty(obs.shape), np.empty(shape, dtype)
+        assert kernel is not None  # _fast_args checked it
+        m = kernel.step(
+            n, obs.shape[-1], got, ids, done, trunc, obs, rewards, obs64, self.ret, self.live, self.start, self.t + 1,
+            self._results, moments, (*tree, acts), self._ctl,
+        )  # fmt: skip
+        if m < 0:
+            if m == -1:
+                return None
+            raise Aborted("signal" if m == -2 else "budget")
+        self.t += 1
+        if m < n:  # rows ended: the kernel moved the others to the front of every live array
+            self._trim(m)
+            obs64, acts = obs64[:m], acts[:m]
+        return obs64, acts, m
+
+    def _trim(self, m: int) -> None:
+        """Keep the first m live rows of every live array (after `_step.step` moved them there)."""
+        self.live, self.ret, self.start = self.live[:m], self.ret[:m], self.start[:m]
+        if self._live_counts is not None:
+            self._live_counts = self._live_counts[:m]
+        self._live_sum, self._live_sq = self._live_sum[:m], self._live_sq[:m]
+        self.policy = self.policy.trim(m) if m else None
+        self._fast = None
+
+    def _fast_args(self) -> tuple | None:
+        """The arguments of `fast_step`'s kernel call that hold until rows end or join (cached)."""
+        p = self.policy
+        if not self.fast or p is None:
+            return None
+        tree = (*p._tree, self._live_counts, p._out, self.mode, self.low, self.high)
+        moments = (self._live_sum, self._live_sq) if self.obs_sum is not None else None
+        shape = (p.P, p.layout.n_outputs) if self.mode == CLIP else p.P
+        self._fast = (tree, moments, shape, _KERNEL_DTYPES[self.mode])
+        return self._fast
 
     def end_step(self, obs: np.ndarray, rewards: np.ndarray, ended: Any) -> np.ndarray | None:
         """Add the step's rewards; end the live rows that are done (positions `ended`), hit the
@@ -244,10 +322,7 @@ class Lockstep:
         if self.control is not None:
             self.control.tick(self.live.size)
         ret = self.ret
-        ret += rewards
-        # a sum is finite only if every term is (a false alarm from overflow goes to the
-        # exact test, which finds nothing)
-        if not (math.isfinite(_add_reduce(obs, None)) and math.isfinite(_add_reduce(ret, None))):
+        if not _book(ret, rewards, obs):
             broken = ~(np.isfinite(obs).all(axis=1) & np.isfinite(ret))
             self.bad[self.live[broken]] = True
             ended = np.union1d(np.asarray(ended, dtype=np.intp), np.flatnonzero(broken))
@@ -261,21 +336,25 @@ class Lockstep:
         done = self.live[gone]
         self.returns[done] = ret[gone]
         self.lengths[done] = self.t - self.start[gone]
+        live: list[np.ndarray] = [self.live, ret, self.start]
         if self.counts is not None:
             assert self._live_counts is not None
             self.counts[done] = self._live_counts[gone]
-            self._live_counts = self._live_counts[keep]
+            live.append(self._live_counts)
         if self.obs_sum is not None:
             assert self.obs_sq is not None and self._live_sum is not None and self._live_sq is not None
             self.obs_sum[done] = self._live_sum[gone]
             self.obs_sq[done] = self._live_sq[gone]
-            self._live_sum = self._live_sum[keep]
-            self._live_sq = self._live_sq[keep]
-        self.live = self.live[keep]
-        self.ret = ret[keep]
-        self.start = self.start[keep]
+            live += [self._live_sum, self._live_sq]
+        kept = keep_rows(keep, tuple(live))
+        self.live, self.ret, self.start = kept[:3]
+        if self.counts is not None:
+            self._live_counts = kept[3]
+        if self.obs_sum is not None:
+            self._live_sum, self._live_sq = kept[-2:]
         # a compiled tree keeps its gathered weights; other models are rebuilt for the live rows
-        self.policy = self.policy.take(keep) if hasattr(self.policy, "take") and self.live.size else None
+        self.policy = self.policy.keep(keep) if hasattr(self.policy, "keep") and self.live.size else None
+        self._fast = None
         return keep
 
     def taken(self) -> np.ndarray:
@@ -285,6 +364,14 @@ class Lockstep:
     def episodes(self) -> Episodes:
         """The results of every row (zeros for rows not run here)."""
         return Episodes(self.returns, self.lengths, self.bad, self.counts, self.obs_sum, self.obs_sq)
+
+
+def _identity(obs: np.ndarray) -> np.ndarray:
+    """The inputs of unscaled observations: the observations."""
+    return obs
+
+
+_KERNEL_DTYPES = {ARGMAX: np.int32, CLIP: np.float32}
 
 
 def _input_map(adapter: Adapter) -> Callable[[np.ndarray], np.ndarray]:
@@ -299,7 +386,7 @@ def _input_map(adapter: Adapter) -> Callable[[np.ndarray], np.ndarray]:
     if not (np.all(adapter.obs_mid[unscaled] == 0.0) and np.all(adapter.obs_half[unscaled] == 1.0)):
         return adapter.inputs
     if not adapter.obs_scaled.any():
-        return lambda obs: obs
+        return _identity
     mid, half = adapter.obs_mid, adapter.obs_half
 
     def inputs(obs: np.ndarray) -> np.ndarray:
@@ -308,6 +395,42 @@ def _input_map(adapter: Adapter) -> Callable[[np.ndarray], np.ndarray]:
         return x
 
     return inputs
+
+
+def keep_rows(keep: np.ndarray, arrays: tuple[np.ndarray, ...]) -> list[np.ndarray]:
+    """The rows where the boolean mask `keep` is true of each array (rows = first axis): with
+    the kernel, moved to the front of each array in place and returned as leading views (the
+    arrays must be the caller's own), else `array[keep]`."""
+    if kernel is not None:
+        m = kernel.compact(keep.size, keep, arrays)
+        return [a[:m] for a in arrays]
+    return [a[keep] for a in arrays]
+
+
+def _book(ret: np.ndarray, rewards: Any, obs: np.ndarray) -> bool:
+    """`ret += rewards`, then True if every return and observation is finite. The kernel tests
+    each value; numpy tests two sums (a sum is finite only if every term is), so an overflow
+    can give False with every value finite: `end_step`'s exact test then finds nothing."""
+    if kernel is not None:
+        try:  # float64 observations and float32 or float64 rewards, C-contiguous
+            return kernel.book(ret.size, obs.size, ret, rewards, obs)
+        except (TypeError, ValueError, BufferError):  # other arrays: numpy
+            pass
+    ret += rewards
+    return math.isfinite(_add_reduce(obs, None)) and math.isfinite(_add_reduce(ret, None))
+
+
+def _kernel_map(adapter: Adapter, act_dtype: Any, arrays: bool) -> tuple[int, np.ndarray | None, np.ndarray | None]:
+    """The `BatchedTree.act` mode that gives `_action_map`'s actions, with its bounds: ARGMAX for
+    discrete actions (int32 arrays, or Python ints), CLIP for float32 Box actions that are
+    clipped, else RAW (the outputs, mapped by `_action_map`)."""
+    if adapter.discrete:
+        return (ARGMAX, None, None) if not arrays or np.dtype(act_dtype) == np.int32 else (RAW, None, None)
+    if not adapter.rescale and np.dtype(act_dtype) == np.float32:
+        low = np.ascontiguousarray(adapter.act_low, dtype=np.float64)
+        high = np.ascontiguousarray(adapter.act_high, dtype=np.float64)
+        return CLIP, low, high
+    return RAW, None, None
 
 
 def _action_map(adapter: Adapter, act_dtype: Any, arrays: bool = False) -> Callable[[np.ndarray], Any]:
