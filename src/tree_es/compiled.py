@@ -37,7 +37,8 @@ except ImportError:  # pragma: no cover - depends on the install
 _add_reduce = np.add.reduce
 #: `BatchedTree.act` action modes: the outputs as they are, argmax (int32), clip into bounds (float32)
 RAW, ARGMAX, CLIP = 0, 1, 2
-_ACT_DTYPES = {ARGMAX: np.int32, CLIP: np.float32}
+#: the dtype of the actions each mode gives
+ACT_DTYPES = {ARGMAX: np.int32, CLIP: np.float32}
 
 
 @dataclass(frozen=True)
@@ -269,7 +270,7 @@ class BatchedTree:
             else:  # the kernel maps the outputs itself
                 assert self._out is not None  # made where the kernel is built
                 out, kernel_mode = self._out, mode
-                acts = np.empty((self.P, self.layout.n_outputs) if mode == CLIP else self.P, _ACT_DTYPES[mode])
+                acts = np.empty((self.P, self.layout.n_outputs) if mode == CLIP else self.P, ACT_DTYPES[mode])
             X = np.ascontiguousarray(X, dtype=np.float64)
             kernel.act(self.P, self.layout.n_inputs, X, (*self._tree, counts, out, kernel_mode, low, high, acts))
             if acts is not None:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..compiled import ARGMAX, CLIP, RAW, TreeLayout, kernel
+from ..compiled import ACT_DTYPES, ARGMAX, CLIP, RAW, TreeLayout, kernel
 from ..models import batched
 from ..policy import Adapter
 
@@ -311,7 +311,7 @@ class Lockstep:
         tree = (*p._tree, self._live_counts, p._out, self.mode, self.low, self.high)
         moments = (self._live_sum, self._live_sq) if self.obs_sum is not None else None
         shape = (p.P, p.layout.n_outputs) if self.mode == CLIP else p.P
-        self._fast = (tree, moments, shape, _KERNEL_DTYPES[self.mode])
+        self._fast = (tree, moments, shape, ACT_DTYPES[self.mode])
         return self._fast
 
     def end_step(self, obs: np.ndarray, rewards: np.ndarray, ended: Any) -> np.ndarray | None:
@@ -369,9 +369,6 @@ class Lockstep:
 def _identity(obs: np.ndarray) -> np.ndarray:
     """The inputs of unscaled observations: the observations."""
     return obs
-
-
-_KERNEL_DTYPES = {ARGMAX: np.int32, CLIP: np.float32}
 
 
 def _input_map(adapter: Adapter) -> Callable[[np.ndarray], np.ndarray]:
