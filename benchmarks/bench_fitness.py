@@ -55,6 +55,7 @@ from tree_es.policy import make_env
 from tree_es.records import load_model
 from tree_es.runners.envpool import step_calls
 from tree_es.runners.gym import GymRunner
+from tree_es.runners.lockstep import RowSource
 from tree_es.tree import Tree
 
 TARGETS = {
@@ -255,7 +256,7 @@ def bench_workers(env_id: str, P: int, E: int, repeats: int, nsteps: int, seed: 
     line = (
         f"{env_id:<18s} {P}x{E} rows {steps:7d} steps | 1 worker {t1:6.2f} s | 2 workers {t2:6.2f} s | "
         f"speedup {ratio:.2f} | identical: {'yes' if same else 'NO'} | "
-        f"the row sharing's bound for these lengths {schedule_bound(out[1].lengths):.2f}"
+        f"the row sharing's model speedup for these lengths {schedule_bound(out[1].lengths):.2f}"
     )
     return ratio, line
 
@@ -272,10 +273,14 @@ def schedule_bound(lengths: np.ndarray, workers: int = 2, reserve: float | None 
     """The speedup that `Evaluator`'s row sharing allows for episodes of these lengths if a
     step's only cost were its live rows' env steps (no fixed cost per step, no messages):
     each process keeps `ceil((1 - RESERVE) K / workers)` rows live and takes the next row
-    (in row order) when one ends; a process's time is the sum of its live rows over its steps.
-    The rest of the gap to `workers` is the machine's and the runner's."""
+    (in `RowSource`'s order: episode-major for (P, E) lengths) when one ends; a process's time is
+    the sum of its live rows over its steps. A model, not a bound: a process with more live
+    rows can run each row-step slower (the walker's one worker with 128 rows does), and the
+    measured speedup then exceeds it."""
     reserve = fitness.RESERVE if reserve is None else reserve
-    rows = [int(n) for n in np.asarray(lengths).reshape(-1)]
+    flat = np.asarray(lengths).reshape(-1)
+    order = RowSource.order(flat.size, np.shape(lengths)[-1] if np.ndim(lengths) == 2 else 1)
+    rows = [int(n) for n in (flat if order is None else flat[order])]
     target = max(1, math.ceil((1 - reserve) * len(rows) / workers))
     clock, live, nxt = [0] * workers, [[] for _ in range(workers)], 0
     done = [False] * workers
@@ -354,23 +359,42 @@ def _envpool_actions(runner: Any, layout: Any, W: np.ndarray, seeds: np.ndarray)
     return pools
 
 
-def _replay_pools(runner: Any, pools: PoolLog) -> None:
-    """The recorded steps again, no policy: the same pools in flight together, each sent its
-    next recorded actions as soon as its previous step is back (the runner's order)."""
-    lanes = []
+def _replay_plan(runner: Any, pools: PoolLog) -> list[tuple[np.ndarray, list, list]]:
+    """`pools` with each step's message for envpool's flat `_send` built beforehand (as the
+    runner's loop in C sends it: [ids, ids, actions]; empty where the pool has no flat calls)."""
+    send, _ = step_calls(runner.make_pool(pools[0][0]))
+    raw = getattr(send, "raw", None)
+    plan = []
     for pool_seeds, log in pools:
+        msgs = [] if raw is None else [([ids, ids, np.ascontiguousarray(a, dtype=raw[3])],) for ids, a in log]
+        plan.append((pool_seeds, log, msgs))
+    return plan
+
+
+def _replay_pools(runner: Any, plan: list[tuple[np.ndarray, list, list]]) -> None:
+    """The recorded steps again, no policy: the same pools in flight together, each sent its
+    next recorded actions as soon as its previous step is back (the runner's order). Through
+    envpool's flat calls where the runner's loop in C (`_step.run`) makes them, with the
+    messages of `_replay_plan`, so that this loop's own cost per step (a Python iteration) is
+    no more than the runner's."""
+    lanes = []
+    for pool_seeds, log, msgs in plan:
         pool = runner.make_pool(pool_seeds)
         pool.reset()
         send, recv = step_calls(pool)
-        lanes.append((pool, send, recv, iter(log)))
+        raw = getattr(send, "raw", None)
+        if raw is None or not msgs:
+            lanes.append((send, recv, iter(log)))
+        else:
+            lanes.append((raw[0], raw[1], iter(msgs)))
     live = []
     for lane in lanes:
-        _, send, _, steps = lane
+        send, _, steps = lane
         send(*next(steps))
         live.append(lane)
     while live:
         for lane in list(live):
-            _, send, recv, steps = lane
+            send, recv, steps = lane
             recv()
             step = next(steps, None)
             if step is None:
@@ -386,8 +410,8 @@ def bench_envpool(
 
     Also times envpool stepping the same episodes with no policy at all (its recorded actions
     replayed into fresh pools with the same seeds, the same pools in flight together, through
-    the runner's own pool calls, `runners.envpool.step_calls`): gymnasium's time over that is the
-    speedup a free policy would give, the ceiling of the generation speedup, and that time
+    the runner's own pool calls, `runners.envpool.step_calls`, and the flat ones where the
+    runner's loop in C makes those): gymnasium's time over that is the speedup a free policy would give, the ceiling of the generation speedup, and that time
     over the full envpool generation's, timed side by side, is the share of the generation
     the simulator itself takes (1 = the policy and the lockstep bookkeeping cost nothing).
     """
@@ -408,10 +432,10 @@ def bench_envpool(
         run(e, "e")
         t_g, t_e, ratio = median_pair(lambda: run(g, "g"), lambda: run(e, "e"), repeats)
         runner = e.runner
-        log = _envpool_actions(runner, layout, row_w, row_s)
+        plan = _replay_plan(runner, _envpool_actions(runner, layout, row_w, row_s))
 
         def replay() -> None:
-            _replay_pools(runner, log)
+            _replay_pools(runner, plan)
 
         replay()  # warm-up
         _, t_free, ceiling = median_pair(lambda: run(g, "g"), replay, repeats)

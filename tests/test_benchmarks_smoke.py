@@ -55,6 +55,9 @@ def test_the_schedule_bound_follows_the_row_sharing() -> None:
     assert bound([8, 8, 1, 1, 1, 1, 1, 1], reserve=0.0) == 22 / 18
     # a larger reserve keeps fewer rows live (here 1) and hands the rest out as rows end
     assert bound([8, 8, 1, 1, 1, 1, 1, 1], reserve=0.75) == 22 / 11
+    # (P, E) lengths go out episode-major: each process gets one long and one short row
+    assert bound([[8, 8], [1, 1]], reserve=0.0) == 2.0
+    assert bound([8, 8, 1, 1], reserve=0.0) == 18 / 16  # in row order one process takes both
     code = f"import sys; sys.path.insert(0, {str(BENCH.parent)!r}); import bench_fitness as b; print(b.machine_ceiling(1, 0.02)[1])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and re.fullmatch(r"machine .* speedup \d+\.\d\d\n", out.stdout), out.stderr[-2000:]

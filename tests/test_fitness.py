@@ -224,6 +224,22 @@ def test_row_source_hands_out_each_row_once_in_order() -> None:
     assert b.take(2).tolist() == [] and counter.value == 5
 
 
+def test_row_source_hands_out_episode_major() -> None:
+    import multiprocessing
+
+    from tree_es.runners.lockstep import RowSource
+
+    # 3 individuals x 2 episodes: row k = individual k // 2 on seed k % 2
+    s = RowSource(6, 2, episodes=2)
+    assert s.take(2).tolist() == [0, 2] and s.take(3).tolist() == [4, 1, 3] and s.take(9).tolist() == [5]
+    assert s.take(1).tolist() == []
+    counter = multiprocessing.get_context("spawn").Value("q", 0)
+    a, b = RowSource(6, 2, counter, 3), RowSource(6, 2, counter, 3)
+    assert a.take(2).tolist() == [0, 3] and b.take(3).tolist() == [1, 4, 2] and a.take(2).tolist() == [5]
+    assert RowSource(5, 2, episodes=2).order(5, 2) is None  # not (P, E): row order
+    assert RowSource(4, episodes=1).take(4).tolist() == [0, 1, 2, 3]
+
+
 def test_episodes_obs_moments_need_both_sums() -> None:
     from tree_es.runners.lockstep import Episodes
 
@@ -646,7 +662,7 @@ def test_worker_share_runs_the_rows_left_on_the_shared_counter(monkeypatch: pyte
     monkeypatch.setattr(fit, "_WORKER_RUNNER", runner)
     monkeypatch.setattr(fit, "_WORKER_COUNTER", counter)
     rows, ep = _worker_share(layout, W, seeds, True, 2, True)
-    np.testing.assert_array_equal(rows, [1, 2, 3])
+    np.testing.assert_array_equal(rows, [2, 1, 3])  # episode-major: individual 1's first episode next
     assert counter.value == 4 and len(runner.envs) == 2
     ref = GymRunner("CartPole-v1", {}).run(layout, np.repeat(W, 2, axis=0), np.tile(seeds, 2), True, True)
     for name in ("returns", "lengths", "counts", "obs_sum", "obs_sq"):

@@ -445,6 +445,188 @@ static void compact_rows(char *buf, Py_ssize_t bytes, Py_ssize_t n, const char *
     }
 }
 
+/* A lockstep's state for `step_rows`: its live arrays (n rows at parse time, kept in front as
+ * rows end), its results by row, its moments, its tree and the control's shared values. */
+typedef struct {
+    Py_ssize_t d, K;
+    int32_t *ids;
+    double *obs64, *ret, *sum, *sq, *returns, *res_sum, *res_sq;
+    int64_t *live, *start, *lengths, *res_counts;
+    signed char *stop;
+    int64_t *steps, *limit;
+    Act A;
+} Rows;
+
+/* Rows from (ids, obs64, ret, live, start, results, moments, tree, ctl) of n live rows with d
+ * inputs (see `step`); -1 (error set) if an array is not what is expected. */
+static int parse_rows(Views *V, Py_ssize_t n, Py_ssize_t d, PyObject *oids, PyObject *oobs64, PyObject *oret,
+                      PyObject *olive, PyObject *ostart, PyObject *results, PyObject *moments, PyObject *tree,
+                      PyObject *ctl, Rows *R)
+{
+    const Py_ssize_t m = n * d;
+    memset(R, 0, sizeof(*R));
+    R->d = d;
+    if (!PyTuple_Check(results) || !PyTuple_Check(tree)) {
+        PyErr_SetString(PyExc_TypeError, "step: results and tree must be tuples");
+        return -1;
+    }
+    if (!(R->ids = take(V, oids, 1, "i", n, "ids")) || !(R->obs64 = take(V, oobs64, 1, "d", m, "obs64")) ||
+        !(R->ret = take(V, oret, 1, "d", n, "ret")) || !(R->live = take(V, olive, 1, "q", n, "live")) ||
+        !(R->start = take(V, ostart, 1, "q", n, "start")) || parse_tree(V, tree, n, d, 1, &R->A) < 0) {
+        return -1;
+    }
+    PyObject *oreturns, *olengths, *orc, *ors, *orq;
+    if (!PyArg_ParseTuple(results, "OOOOO", &oreturns, &olengths, &orc, &ors, &orq)) {
+        return -1;
+    }
+    const Py_ssize_t K = R->K = PyObject_Length(oreturns);
+    if (K < 0 || !(R->returns = take(V, oreturns, 1, "d", K, "returns")) ||
+        !(R->lengths = take(V, olengths, 1, "q", K, "lengths")) ||
+        (orc != Py_None && !(R->res_counts = take(V, orc, 1, "q", K * R->A.nodes, "result counts"))) ||
+        (ors != Py_None && !(R->res_sum = take(V, ors, 1, "d", K * d, "obs_sum"))) ||
+        (orq != Py_None && !(R->res_sq = take(V, orq, 1, "d", K * d, "obs_sq")))) {
+        return -1;
+    }
+    if ((orc != Py_None) != (R->A.counts != NULL) || (ors != Py_None) != (moments != Py_None)) {
+        PyErr_SetString(PyExc_ValueError, "step: counts and moments must be kept both live and in the results");
+        return -1;
+    }
+    if (moments != Py_None) {
+        PyObject *osum, *osq;
+        if (!PyTuple_Check(moments) || !PyArg_ParseTuple(moments, "OO", &osum, &osq) ||
+            !(R->sum = take(V, osum, 1, "d", m, "sum")) || !(R->sq = take(V, osq, 1, "d", m, "sq"))) {
+            return -1;
+        }
+    }
+    if (ctl != Py_None) {
+        PyObject *ostop, *osteps, *olimit;
+        if (!PyTuple_Check(ctl) || !PyArg_ParseTuple(ctl, "OOO", &ostop, &osteps, &olimit) ||
+            !(R->stop = take(V, ostop, 1, "b", 1, "stop")) || !(R->steps = take(V, osteps, 1, "q", 1, "steps")) ||
+            !(R->limit = take(V, olimit, 0, "q", 1, "limit"))) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* One step of the n live rows of R at lockstep step t (see `step`): the pool's answer (g, dn,
+ * tr: n each; obs: n * d values and rew: n, float32 where single_*). Returns the rows kept, -1
+ * (the long way: nothing written), -2 (stopped), -3 (past the step limit), or -4 (error set). */
+static Py_ssize_t step_rows(Rows *R, Py_ssize_t n, Py_ssize_t t, const int32_t *g, const char *dn, const char *tr,
+                            const void *obs, int single_obs, const void *rew, int single_rew)
+{
+    const Py_ssize_t d = R->d, m = n * d, K = R->K;
+    Act *A = &R->A;
+    double *ret = R->ret, *obs64 = R->obs64, *sum = R->sum, *sq = R->sq;
+    int64_t *live = R->live, *start = R->start;
+    for (Py_ssize_t k = 0; k < n; k++) { /* everything checked before anything is written */
+        if (g[k] != R->ids[k] || !isfinite(ret[k] + at(rew, single_rew, k))) {
+            return -1;
+        }
+    }
+    for (Py_ssize_t i = 0; i < m; i++) {
+        if (!isfinite(at(obs, single_obs, i))) {
+            return -1;
+        }
+    }
+    if (R->stop) { /* Control.tick */
+        if (*R->stop) {
+            return -2;
+        }
+        *R->steps += n;
+        if (*R->limit && *R->steps > *R->limit) {
+            return -3;
+        }
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        ret[k] += at(rew, single_rew, k);
+    }
+    for (Py_ssize_t i = 0; i < m; i++) {
+        obs64[i] = at(obs, single_obs, i);
+    }
+    Py_ssize_t kept = 0;
+    char keep_stack[1024];
+    char *keep = n <= 1024 ? keep_stack : PyMem_Malloc((size_t)n);
+    if (keep == NULL) {
+        PyErr_NoMemory();
+        return -4;
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        keep[k] = !(dn[k] || tr[k]);
+        kept += keep[k];
+        if (!keep[k]) {
+            int64_t row = live[k];
+            if (row < 0 || row >= K) {
+                PyErr_SetString(PyExc_ValueError, "step: a live row outside the results");
+                if (keep != keep_stack) {
+                    PyMem_Free(keep);
+                }
+                return -4;
+            }
+            R->returns[row] = ret[k];
+            R->lengths[row] = t - start[k];
+            if (R->res_counts) {
+                memcpy(R->res_counts + row * A->nodes, A->counts + k * A->nodes, sizeof(int64_t) * (size_t)A->nodes);
+            }
+            if (R->res_sum) {
+                memcpy(R->res_sum + row * d, sum + k * d, sizeof(double) * (size_t)d);
+                memcpy(R->res_sq + row * d, sq + k * d, sizeof(double) * (size_t)d);
+            }
+        }
+    }
+    if (kept < n) {
+        const Py_ssize_t wl = n * A->L * A->a * (A->linear ? d : 1);
+        compact_rows((char *)live, n * 8, n, keep);
+        compact_rows((char *)ret, n * 8, n, keep);
+        compact_rows((char *)start, n * 8, n, keep);
+        compact_rows((char *)R->ids, n * 4, n, keep);
+        compact_rows((char *)obs64, m * 8, n, keep);
+        compact_rows((char *)A->sw, n * A->S * d * 8, n, keep);
+        compact_rows((char *)A->sb, n * A->S * 8, n, keep);
+        compact_rows((char *)A->lw, wl * 8, n, keep);
+        compact_rows((char *)A->lb, (A->linear ? n * A->L * A->a : 0) * 8, n, keep);
+        if (A->counts) {
+            compact_rows((char *)A->counts, n * A->nodes * 8, n, keep);
+        }
+        if (sum) {
+            compact_rows((char *)sum, m * 8, n, keep);
+            compact_rows((char *)sq, m * 8, n, keep);
+        }
+    }
+    if (keep != keep_stack) {
+        PyMem_Free(keep);
+    }
+    if (sum) {
+        for (Py_ssize_t i = 0; i < kept * d; i++) {
+            double o = obs64[i], o2 = o * o;
+            sum[i] += o;
+            sq[i] += o2;
+        }
+    }
+    if (act_rows(A, kept, obs64) < 0) {
+        return -4;
+    }
+    return kept;
+}
+
+/* The pool's answer to a step of n rows with d inputs: (env ids, obs, rewards, done, trunc)
+ * into V; 0, 1 (not float32 or float64 values: the long way), or -1 (error set). */
+static int parse_answer(Views *V, Py_ssize_t n, Py_ssize_t d, PyObject *ogot, PyObject *oobs, PyObject *orew,
+                        PyObject *odone, PyObject *otrunc, const int32_t **g, const char **dn, const char **tr,
+                        const void **obs, int *single_obs, const void **rew, int *single_rew)
+{
+    if (!(*g = take(V, ogot, 0, "i", n, "got")) || !(*dn = take(V, odone, 0, "?", n, "done")) ||
+        !(*tr = take(V, otrunc, 0, "?", n, "trunc"))) {
+        return -1;
+    }
+    *obs = floats(V, oobs, n * d, single_obs);
+    *rew = *obs ? floats(V, orew, n, single_rew) : NULL;
+    if (!*rew) {
+        return PyErr_Occurred() ? -1 : 1;
+    }
+    return 0;
+}
+
 /* step(n, d, got, ids, done, trunc, obs, rewards, obs64, ret, live, start, t, results, moments,
  *      tree, ctl) -> int
  *
@@ -471,160 +653,238 @@ static PyObject *step(PyObject *self, PyObject *args)
         return NULL;
     }
     Views V = {.got = 0};
-    Act A;
+    Rows R;
     PyObject *result = NULL;
-    Py_ssize_t m = n * d, code = -1;
-    const int32_t *g, *ids;
+    const int32_t *g;
     const char *dn, *tr;
-    if (!(g = take(&V, ogot, 0, "i", n, "got")) || !(ids = take(&V, oids, 1, "i", n, "ids")) ||
-        !(dn = take(&V, odone, 0, "?", n, "done")) || !(tr = take(&V, otrunc, 0, "?", n, "trunc"))) {
-        goto done;
-    }
-    /* observations and rewards: float32 or float64, else the long way */
+    const void *obs, *rew;
     int single_obs, single_rew;
-    const void *obs = floats(&V, oobs, m, &single_obs), *rew = obs ? floats(&V, orew, n, &single_rew) : NULL;
-    if (!rew) {
-        if (PyErr_Occurred()) {
-            goto done;
-        }
-        goto long_way;
-    }
-    double *ret, *obs64, *sum = NULL, *sq = NULL, *returns, *res_sum = NULL, *res_sq = NULL;
-    int64_t *live, *start, *lengths, *res_counts = NULL;
-    if (!(obs64 = take(&V, oobs64, 1, "d", m, "obs64")) || !(ret = take(&V, oret, 1, "d", n, "ret")) ||
-        !(live = take(&V, olive, 1, "q", n, "live")) || !(start = take(&V, ostart, 1, "q", n, "start")) ||
-        parse_tree(&V, tree, n, d, 1, &A) < 0) {
+    Py_ssize_t code = -1;
+    if (parse_rows(&V, n, d, oids, oobs64, oret, olive, ostart, results, moments, tree, ctl, &R) < 0) {
         goto done;
     }
-    PyObject *oreturns, *olengths, *orc, *ors, *orq;
-    if (!PyArg_ParseTuple(results, "OOOOO", &oreturns, &olengths, &orc, &ors, &orq)) {
+    int answer = parse_answer(&V, n, d, ogot, oobs, orew, odone, otrunc, &g, &dn, &tr, &obs, &single_obs, &rew,
+                              &single_rew);
+    if (answer < 0) {
         goto done;
     }
-    Py_ssize_t K = PyObject_Length(oreturns);
-    if (K < 0 || !(returns = take(&V, oreturns, 1, "d", K, "returns")) ||
-        !(lengths = take(&V, olengths, 1, "q", K, "lengths")) ||
-        (orc != Py_None && !(res_counts = take(&V, orc, 1, "q", K * A.nodes, "result counts"))) ||
-        (ors != Py_None && !(res_sum = take(&V, ors, 1, "d", K * d, "obs_sum"))) ||
-        (orq != Py_None && !(res_sq = take(&V, orq, 1, "d", K * d, "obs_sq")))) {
+    if (answer == 0 && (code = step_rows(&R, n, t, g, dn, tr, obs, single_obs, rew, single_rew)) == -4) {
         goto done;
     }
-    if ((orc != Py_None) != (A.counts != NULL) || (ors != Py_None) != (moments != Py_None)) {
-        PyErr_SetString(PyExc_ValueError, "step: counts and moments must be kept both live and in the results");
-        goto done;
-    }
-    if (moments != Py_None) {
-        PyObject *osum, *osq;
-        if (!PyArg_ParseTuple(moments, "OO", &osum, &osq) || !(sum = take(&V, osum, 1, "d", m, "sum")) ||
-            !(sq = take(&V, osq, 1, "d", m, "sq"))) {
-            goto done;
-        }
-    }
-    signed char *stop = NULL;
-    int64_t *steps = NULL, *limit = NULL;
-    if (ctl != Py_None) {
-        PyObject *ostop, *osteps, *olimit;
-        if (!PyArg_ParseTuple(ctl, "OOO", &ostop, &osteps, &olimit) || !(stop = take(&V, ostop, 1, "b", 1, "stop")) ||
-            !(steps = take(&V, osteps, 1, "q", 1, "steps")) || !(limit = take(&V, olimit, 0, "q", 1, "limit"))) {
-            goto done;
-        }
-    }
-    for (Py_ssize_t k = 0; k < n; k++) { /* everything checked before anything is written */
-        if (g[k] != ids[k] || !isfinite(ret[k] + at(rew, single_rew, k))) {
-            goto long_way;
-        }
-    }
-    for (Py_ssize_t i = 0; i < m; i++) {
-        if (!isfinite(at(obs, single_obs, i))) {
-            goto long_way;
-        }
-    }
-    if (stop) { /* Control.tick */
-        if (*stop) {
-            code = -2;
-            goto answer;
-        }
-        *steps += n;
-        if (*limit && *steps > *limit) {
-            code = -3;
-            goto answer;
-        }
-    }
-    for (Py_ssize_t k = 0; k < n; k++) {
-        ret[k] += at(rew, single_rew, k);
-    }
-    for (Py_ssize_t i = 0; i < m; i++) {
-        obs64[i] = at(obs, single_obs, i);
-    }
-    Py_ssize_t kept = 0;
-    char keep_stack[1024];
-    char *keep = n <= 1024 ? keep_stack : PyMem_Malloc((size_t)n);
-    if (keep == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    for (Py_ssize_t k = 0; k < n; k++) {
-        keep[k] = !(dn[k] || tr[k]);
-        kept += keep[k];
-        if (!keep[k]) {
-            int64_t row = live[k];
-            if (row < 0 || row >= K) {
-                PyErr_SetString(PyExc_ValueError, "step: a live row outside the results");
-                if (keep != keep_stack) {
-                    PyMem_Free(keep);
-                }
-                goto done;
-            }
-            returns[row] = ret[k];
-            lengths[row] = t - start[k];
-            if (res_counts) {
-                memcpy(res_counts + row * A.nodes, A.counts + k * A.nodes, sizeof(int64_t) * (size_t)A.nodes);
-            }
-            if (res_sum) {
-                memcpy(res_sum + row * d, sum + k * d, sizeof(double) * (size_t)d);
-                memcpy(res_sq + row * d, sq + k * d, sizeof(double) * (size_t)d);
-            }
-        }
-    }
-    if (kept < n) {
-        const Py_ssize_t wl = n * A.L * A.a * (A.linear ? d : 1);
-        compact_rows((char *)live, n * 8, n, keep);
-        compact_rows((char *)ret, n * 8, n, keep);
-        compact_rows((char *)start, n * 8, n, keep);
-        compact_rows((char *)ids, n * 4, n, keep);
-        compact_rows((char *)obs64, m * 8, n, keep);
-        compact_rows((char *)A.sw, n * A.S * d * 8, n, keep);
-        compact_rows((char *)A.sb, n * A.S * 8, n, keep);
-        compact_rows((char *)A.lw, wl * 8, n, keep);
-        compact_rows((char *)A.lb, (A.linear ? n * A.L * A.a : 0) * 8, n, keep);
-        if (A.counts) {
-            compact_rows((char *)A.counts, n * A.nodes * 8, n, keep);
-        }
-        if (sum) {
-            compact_rows((char *)sum, m * 8, n, keep);
-            compact_rows((char *)sq, m * 8, n, keep);
-        }
-    }
-    if (keep != keep_stack) {
-        PyMem_Free(keep);
-    }
-    if (sum) {
-        for (Py_ssize_t i = 0; i < kept * d; i++) {
-            double o = obs64[i], o2 = o * o;
-            sum[i] += o;
-            sq[i] += o2;
-        }
-    }
-    if (act_rows(&A, kept, obs64) < 0) {
-        goto done;
-    }
-    code = kept;
-    goto answer;
-long_way:
-    code = -1;
-answer:
     result = PyLong_FromSsize_t(code);
 done:
     release(&V);
+    return result;
+}
+
+/* One group of rows in `run`: its pool's calls, its lockstep state and where it stands. */
+typedef struct {
+    PyObject *recv, *send, *ids, *acts, *message; /* message: [ids[:n], ids[:n], acts[:n]] */
+    Py_ssize_t keys[5], n, sent_n, t, limit;
+    int pending;
+    Views V;
+    Rows R;
+} Lane;
+
+/* The message `send` takes for the lane's n live rows (rebuilt when n changes). */
+static int lane_message(Lane *L)
+{
+    if (L->message != NULL && L->sent_n == L->n) {
+        return 0;
+    }
+    Py_CLEAR(L->message);
+    PyObject *ids = PySequence_GetSlice(L->ids, 0, L->n), *acts = ids ? PySequence_GetSlice(L->acts, 0, L->n) : NULL;
+    if (acts != NULL) {
+        L->message = PyList_New(3);
+    }
+    if (L->message == NULL) {
+        Py_XDECREF(ids);
+        Py_XDECREF(acts);
+        return -1;
+    }
+    Py_INCREF(ids);
+    PyList_SET_ITEM(L->message, 0, ids);
+    PyList_SET_ITEM(L->message, 1, ids);
+    PyList_SET_ITEM(L->message, 2, acts);
+    L->sent_n = L->n;
+    return 0;
+}
+
+/* run(lanes, ctl) -> (code, lane, answer, states)
+ *
+ * The envpool lanes' lockstep loop (`runners.envpool`, `_Lane.spec`) in one call: lanes is a
+ * list of (recv, send, keys, n, d, t, limit, ids, obs64, acts, ret, live, start, results,
+ * moments, tree), each with a step in flight for its n live rows (ids, obs64, acts: buffers
+ * of at least n rows, acts the tree's action buffer; ret, live, start, moments and the tree's
+ * arrays: exactly n rows). In turn, each lane with a step in flight receives it (recv() -> a
+ * sequence whose items at keys are the pool's (env ids, obs, rewards, done, trunc)), books it
+ * as `step` does (obs64 and acts: their first rows), and sends the next actions
+ * (send([ids[:m], ids[:m], acts[:m]])); until no lane has rows left (code 0), or a step goes
+ * the long way (-1: the step limit, a non-finite value, another order or format; `lane` is
+ * its index and `answer` its 5 arrays, received, not booked), or the control stops (-2) or the
+ * step budget is passed (-3, as for -2 the step is not booked). `states` holds each lane's
+ * (rows live, lockstep step count, step in flight).
+ */
+static PyObject *run(PyObject *self, PyObject *args)
+{
+    PyObject *olanes, *ctl, *result = NULL, *answer = NULL;
+    if (!PyArg_ParseTuple(args, "O!O", &PyList_Type, &olanes, &ctl)) {
+        return NULL;
+    }
+    const Py_ssize_t nl = PyList_GET_SIZE(olanes);
+    Lane *lanes = PyMem_Calloc((size_t)(nl > 0 ? nl : 1), sizeof(Lane));
+    if (lanes == NULL) {
+        return PyErr_NoMemory();
+    }
+    Py_ssize_t code = 0, at = -1, parsed = 0;
+    for (; parsed < nl; parsed++) {
+        Lane *L = &lanes[parsed];
+        PyObject *spec = PyList_GET_ITEM(olanes, parsed), *obs64, *ret, *live, *start, *results, *moments, *tree;
+        Py_ssize_t d;
+        if (!PyTuple_Check(spec) ||
+            !PyArg_ParseTuple(spec, "OO(nnnnn)nnnnOOOOOOOOO", &L->recv, &L->send, &L->keys[0], &L->keys[1],
+                              &L->keys[2], &L->keys[3], &L->keys[4], &L->n, &d, &L->t, &L->limit, &L->ids, &obs64,
+                              &L->acts, &ret, &live, &start, &results, &moments, &tree)) {
+            if (!PyErr_Occurred()) {
+                PyErr_SetString(PyExc_TypeError, "run: a lane is a tuple");
+            }
+            goto fail;
+        }
+        L->pending = 1;
+        L->sent_n = -1;
+        if (L->n < 1 || PyObject_Length(L->ids) < L->n || PyObject_Length(obs64) < L->n ||
+            PyObject_Length(L->acts) < L->n) {
+            if (!PyErr_Occurred()) {
+                PyErr_SetString(PyExc_ValueError, "run: ids, obs64 and acts need a row per live row");
+            }
+            goto fail;
+        }
+        /* the first n rows of ids and obs64; their buffers stay held by L->V */
+        PyObject *ids_n = PySequence_GetSlice(L->ids, 0, L->n), *obs_n = PySequence_GetSlice(obs64, 0, L->n);
+        int bad = ids_n == NULL || obs_n == NULL ||
+                  parse_rows(&L->V, L->n, d, ids_n, obs_n, ret, live, start, results, moments, tree, ctl, &L->R) < 0;
+        Py_XDECREF(ids_n);
+        Py_XDECREF(obs_n);
+        if (bad) {
+            parsed++;
+            goto fail;
+        }
+        /* acts: where the tree writes its actions (checked, so that what is sent is what it wrote) */
+        Py_buffer check;
+        if (L->R.A.mode == 0 || PyObject_GetBuffer(L->acts, &check, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+            if (!PyErr_Occurred()) {
+                PyErr_SetString(PyExc_ValueError, "run: the tree must map its outputs to actions");
+            }
+            parsed++;
+            goto fail;
+        }
+        int same = check.buf == L->R.A.acts && format_of(&check)[0] == (L->R.A.mode == 1 ? 'i' : 'f');
+        PyBuffer_Release(&check);
+        if (!same) {
+            PyErr_SetString(PyExc_ValueError, "run: acts must be the tree's action buffer");
+            parsed++;
+            goto fail;
+        }
+    }
+    for (int busy = 1; busy;) {
+        busy = 0;
+        for (Py_ssize_t i = 0; i < nl; i++) {
+            Lane *L = &lanes[i];
+            if (!L->pending) {
+                continue;
+            }
+            busy = 1;
+            PyObject *got = PyObject_CallNoArgs(L->recv);
+            L->pending = 0;
+            if (got == NULL) {
+                goto fail;
+            }
+            PyObject *items[5] = {NULL, NULL, NULL, NULL, NULL};
+            int ok = 1;
+            for (int j = 0; j < 5 && ok; j++) {
+                ok = (items[j] = PySequence_GetItem(got, L->keys[j])) != NULL;
+            }
+            Py_DECREF(got);
+            Views W = {.got = 0};
+            const int32_t *g = NULL;
+            const char *dn = NULL, *tr = NULL;
+            const void *obs = NULL, *rew = NULL;
+            int single_obs = 0, single_rew = 0;
+            Py_ssize_t kept = -4;
+            int parsed_answer = ok ? parse_answer(&W, L->n, L->R.d, items[0], items[1], items[2], items[3], items[4],
+                                                  &g, &dn, &tr, &obs, &single_obs, &rew, &single_rew)
+                                   : -1;
+            if (parsed_answer == 1 || (parsed_answer == 0 && L->limit && L->t + 1 - L->R.start[0] >= L->limit)) {
+                kept = -1;
+            }
+            else if (parsed_answer == 0) {
+                kept = step_rows(&L->R, L->n, L->t + 1, g, dn, tr, obs, single_obs, rew, single_rew);
+            }
+            release(&W);
+            if (kept == -1) {
+                answer = PyTuple_New(5);
+                for (int j = 0; j < 5; j++) {
+                    if (answer != NULL) {
+                        PyTuple_SET_ITEM(answer, j, items[j]);
+                    }
+                    else {
+                        Py_XDECREF(items[j]);
+                    }
+                }
+                if (answer == NULL) {
+                    goto fail;
+                }
+                code = -1;
+                at = i;
+                goto out;
+            }
+            for (int j = 0; j < 5; j++) {
+                Py_XDECREF(items[j]);
+            }
+            if (kept == -4) {
+                goto fail;
+            }
+            if (kept < 0) { /* -2, -3: the step is not booked */
+                code = kept;
+                at = i;
+                goto out;
+            }
+            L->t += 1;
+            L->n = kept;
+            if (kept == 0) {
+                continue;
+            }
+            if (lane_message(L) < 0) {
+                goto fail;
+            }
+            PyObject *sent = PyObject_CallOneArg(L->send, L->message);
+            if (sent == NULL) {
+                goto fail;
+            }
+            Py_DECREF(sent);
+            L->pending = 1;
+        }
+    }
+out:;
+    PyObject *states = PyList_New(nl);
+    for (Py_ssize_t i = 0; states != NULL && i < nl; i++) {
+        PyObject *st = Py_BuildValue("(nnO)", lanes[i].n, lanes[i].t, lanes[i].pending ? Py_True : Py_False);
+        if (st == NULL) {
+            Py_CLEAR(states);
+            break;
+        }
+        PyList_SET_ITEM(states, i, st);
+    }
+    if (states != NULL) {
+        result = Py_BuildValue("(nnON)", code, at, answer ? answer : Py_None, states);
+    }
+fail:
+    for (Py_ssize_t i = 0; i < parsed && i < nl; i++) {
+        release(&lanes[i].V);
+        Py_CLEAR(lanes[i].message);
+    }
+    Py_XDECREF(answer);
+    PyMem_Free(lanes);
     return result;
 }
 
@@ -705,6 +965,7 @@ static PyMethodDef methods[] = {
     {"add_moments", add_moments, METH_VARARGS, "Add observations and their squares to running sums."},
     {"ended", ended, METH_VARARGS, "The positions of the rows that ended, if a pool answered in order."},
     {"step", step, METH_VARARGS, "Book a lockstep step and give the next actions, when no row ends."},
+    {"run", run, METH_VARARGS, "Step envpool lanes in lockstep until they end or a step goes the long way."},
     {"compact", compact, METH_VARARGS, "Move the kept rows of several arrays to their fronts, in place."},
     {"np_sum", sum, METH_VARARGS, "np.add.reduce of a float64 vector, in the kernel's order of additions."},
     {NULL, NULL, 0, NULL},

@@ -81,7 +81,7 @@ def _worker_share(
     made here, so a call pickles E times fewer weights); rows are taken from the shared counter."""
     assert _WORKER_RUNNER is not None
     row_w, row_s = _rows(weights, seeds)
-    source = RowSource(len(row_s), target, _WORKER_COUNTER)
+    source = RowSource(len(row_s), target, _WORKER_COUNTER, len(seeds))
     try:
         return _WORKER_RUNNER.run_rows(layout, row_w, row_s, count, source, collect)
     except Aborted:
@@ -94,9 +94,10 @@ class Evaluator:
 
     With `workers` = n > 1, this process and n - 1 spawned ones share the rows: each keeps
     about (1 - RESERVE) / n of them live and takes the next untaken row when one of its
-    episodes ends. `control` is shared with every process: `control.stop()` (from a signal
-    handler) aborts the running evaluation at its next step, and `step_limit` aborts an
-    evaluation that would pass the step budget; both raise `Aborted`.
+    episodes ends (handed out episode-major: `RowSource`). `control` is shared with every
+    process: `control.stop()` (from a signal handler) aborts the running evaluation at its
+    next step, and `step_limit` aborts an evaluation that would pass the step budget; both
+    raise `Aborted`.
     """
 
     def __init__(
@@ -166,7 +167,7 @@ class Evaluator:
             self.pool.submit(_worker_share, layout, weights, seeds, count, target, collect)
             for _ in range(self.workers - 1)
         ]
-        source = RowSource(K, target, self.counter)
+        source = RowSource(K, target, self.counter, E)
         try:
             mine = self.runner.run_rows(layout, row_w, row_s, count, source, collect)
         except BaseException:

@@ -40,7 +40,7 @@ from ..compiled import kernel
 from ..config import ConfigError
 from ..policy import make_env
 from .base import Runner
-from .lockstep import Episodes, Lockstep, RowSource, keep_rows
+from .lockstep import Aborted, Episodes, Lockstep, RowSource, keep_rows
 
 #: (gymnasium id, env_kwargs) -> envpool id, for the tasks whose twins we checked (spaces,
 #: time limits); env_kwargs are given as sorted (key, value) tuples
@@ -177,9 +177,10 @@ class EnvpoolRunner(Runner):
             for lane in lanes:
                 lane.send()
             while lanes:
-                for lane in list(lanes):
-                    if not lane.step():
-                        lanes.remove(lane)
+                if not (LOOP_IN_C and _run_in_c(lanes)):
+                    for lane in list(lanes):
+                        if not lane.step():
+                            lanes.remove(lane)
         finally:
             for lane in lanes:  # after an error (e.g. `Aborted`): collect the steps in flight
                 lane.drain()
@@ -189,6 +190,35 @@ class EnvpoolRunner(Runner):
 #: least `LANE_MIN_ROWS` rows per group
 LANES = 2
 LANE_MIN_ROWS = 4
+#: step the lanes in the C kernel's loop (`_run_in_c`) where it can; False: one Python call
+#: per lane step (the same results, bit for bit: tests/test_step_kernel.py)
+LOOP_IN_C = True
+
+
+def _run_in_c(lanes: list[_Lane]) -> bool:
+    """Step `lanes` in one call of the kernel's loop (`_step.run`: receive, book, act, send, for
+    every lane in turn) until they end, or one step must go the long way (booked here, then
+    back to the loop's caller); False, with nothing done, if a lane cannot go there (no kernel,
+    the pool's public calls, a model or action map the kernel does not run)."""
+    specs = [lane.spec() for lane in lanes]
+    if kernel is None or not lanes or any(spec is None for spec in specs):
+        return False
+    try:
+        code, at, answer, states = kernel.run(specs, lanes[0].loop._ctl)
+    except BaseException:
+        for lane in lanes:  # where the loop stood is lost: no lane waits for a step it may have taken
+            lane.pending = False
+        raise
+    for lane, (n, t, pending) in zip(lanes, states):
+        lane.sync(n, t, pending)
+    if code in (-2, -3):
+        raise Aborted("signal" if code == -2 else "budget")
+    if code == -1:
+        lane = lanes[at]
+        if lane.finish(*answer):
+            lane.send()
+    lanes[:] = [lane for lane in lanes if lane.pending]
+    return True
 
 
 class _Lane:
@@ -205,6 +235,32 @@ class _Lane:
         self.pending = False
         self.sent: np.ndarray | None = None  # the actions of the step in flight (`_start`)
         loop.join(rows)
+        # for the kernel's loop (`spec`): the flat calls, and buffers its steps write into
+        self._raw: tuple | None = getattr(self._send, "raw", None)
+        self._obs64 = np.empty_like(self.obs)
+        self._acts: np.ndarray | None = None
+
+    def spec(self) -> tuple | None:
+        """This lane for the kernel's loop (`_step.run`), with its step in flight; None if it
+        cannot go there (see `_run_in_c`)."""
+        loop = self.loop
+        if self._raw is None or not self.pending or not self.ids.size or loop.policy is None:
+            return None
+        args = loop._fast_args()
+        if args is None:
+            return None
+        raw_send, raw_recv, keys, act_dtype = self._raw
+        tree, moments, shape, dtype = args
+        if np.dtype(dtype) != act_dtype:
+            return None
+        tail = shape[1:] if isinstance(shape, tuple) else ()
+        if self._acts is None or self._acts.dtype != dtype or self._acts.shape[1:] != tail:
+            self._acts = np.empty((self._obs64.shape[0], *tail), dtype)
+        n = self.ids.size
+        return (
+            raw_recv, raw_send, keys, n, self._obs64.shape[1], loop.t, loop.limit, self.ids, self._obs64,
+            self._acts, loop.ret, loop.live, loop.start, loop._results, moments, (*tree, self._acts[:n]),
+        )  # fmt: skip
 
     def send(self) -> None:
         """Compute the live rows' actions and start their step."""
@@ -220,6 +276,18 @@ class _Lane:
         self._send(self.ids, acts)
         self.sent = acts
         self.pending = True
+
+    def sync(self, n: int, t: int, pending: bool) -> None:
+        """Where the kernel's loop left this lane: n rows live (its live arrays' first rows), t
+        lockstep steps, a step in flight or not."""
+        loop = self.loop
+        if t != loop.t:  # it stepped here: its observations and the actions it sent
+            loop.t = t
+            if n < loop.live.size:
+                loop._trim(n)
+            self.ids, self.obs = self.ids[:n], self._obs64[:n]
+            self.sent = self._acts
+        self.pending = pending
 
     def step(self) -> bool:
         """Wait for the step, book it and send the next one; whether rows are still live. A step
@@ -300,7 +368,8 @@ def _flat_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Ca
     ):
         return None
     raw_send, raw_recv, act_dtype = pool._send, pool._recv, pool._spec._action_spec[-1][0]
-    i_id, i_obs, i_rew, i_done, i_trunc = (keys.index(k) for k in needed)
+    at = tuple(keys.index(k) for k in needed)
+    i_id, i_obs, i_rew, i_done, i_trunc = at
 
     def send(ids: np.ndarray, acts: np.ndarray) -> None:
         raw_send([ids, ids, np.ascontiguousarray(acts, dtype=act_dtype)])  # single player: players = envs
@@ -309,6 +378,7 @@ def _flat_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Ca
         s = raw_recv()
         return s[i_id], s[i_obs], s[i_rew], s[i_done], s[i_trunc]
 
+    send.raw = (raw_send, raw_recv, at, np.dtype(act_dtype))  # type: ignore[attr-defined]  # for `_step.run`
     return send, recv
 
 

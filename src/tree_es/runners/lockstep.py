@@ -120,18 +120,31 @@ class Episodes:
 
 
 class RowSource:
-    """Hands out the row indices 0..n-1 of one evaluation, in order, a few at a time.
+    """Hands out the row indices 0..n-1 of one evaluation, each once, a few at a time.
 
     In one process it is a plain counter; `Evaluator` gives its processes one shared
     counter, so each process takes rows as its own episodes end. `target` is how many rows
-    a process keeps live while rows are left.
+    a process keeps live while rows are left. `episodes` = E > 1 hands the rows out
+    episode-major (every individual's first episode, then every second one, ...; row
+    k = individual k // E on seed k % E): an individual's episodes tend to be alike in
+    length (a walker that stands runs to the step limit on every seed), and handed out
+    together they pile onto one process (`RowSource.order`, docs/speed.md). Which process
+    runs a row never changes its result, so neither does the order.
     """
 
-    def __init__(self, n: int, target: int | None = None, counter: Any = None) -> None:
+    def __init__(self, n: int, target: int | None = None, counter: Any = None, episodes: int = 1) -> None:
         self.n = n
         self.target = n if target is None else max(1, target)
         self.counter = counter  # a multiprocessing.Value shared by the processes, or None
         self._next = 0
+        self._order = self.order(n, episodes)
+
+    @staticmethod
+    def order(n: int, episodes: int) -> np.ndarray | None:
+        """The rows in handout order for `episodes` per individual (None: 0..n-1)."""
+        if episodes <= 1 or n % episodes:
+            return None
+        return np.arange(n, dtype=np.intp).reshape(-1, episodes).T.reshape(-1)
 
     def take(self, m: int) -> np.ndarray:
         """Up to `m` rows nobody has taken yet (none when all are taken)."""
@@ -139,13 +152,15 @@ class RowSource:
             return np.zeros(0, dtype=np.intp)
         if self.counter is None:
             start = self._next
-            self._next = min(self.n, start + m)
-            return np.arange(start, self._next)
-        with self.counter.get_lock():
-            start = self.counter.value
-            stop = min(self.n, start + m)
-            self.counter.value = stop
-        return np.arange(start, stop)
+            self._next = stop = min(self.n, start + m)
+        else:
+            with self.counter.get_lock():
+                start = self.counter.value
+                stop = min(self.n, start + m)
+                self.counter.value = stop
+        if self._order is None:
+            return np.arange(start, stop)
+        return self._order[start:stop]
 
 
 class Lockstep:

@@ -1,0 +1,197 @@
+"""The envpool lanes' loop in C (`_step.run`, `runners.envpool._run_in_c`) runs the Python loop's
+steps bit for bit.
+
+The pools here are fakes with envpool's flat calls (`_send`, `_recv`, its state and action
+keys): their episodes are a deterministic function of each env's seed and actions, they can
+put a NaN into a chosen observation or answer a step in another order, and they fail a test
+that receives a step nobody sent (a real pool would hang). So every way out of the kernel's
+loop (rows ending, the step limit, non-finite values, reordered answers, a stop, a step
+budget) is compared with the Python loop and with the numpy path, with no envpool installed.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from tree_es import compiled
+from tree_es.compiled import TreeLayout
+from tree_es.runners import envpool as backend
+from tree_es.runners import lockstep
+from tree_es.runners.base import Runner
+from tree_es.tree import Tree
+
+needs_kernel = pytest.mark.skipif(compiled.kernel is None, reason="the C step kernel is not built")
+
+
+class FakePool:
+    """envpool's flat calls over envs whose episode is a function of their seed and actions:
+    an episode of env k ends (done) after 3 + seed % 23 steps, or is truncated at step 20."""
+
+    _action_keys = ["env_id", "players.env_id", "action"]
+    _state_keys = ["obs", "reward", "done", "info:env_id", "trunc", "elapsed_step"]
+
+    def __init__(self, seeds: np.ndarray, d: int, discrete: bool, nan: set, reorder: set) -> None:
+        self.seeds = np.asarray(seeds, dtype=np.int64)
+        self.d, self.discrete = d, discrete
+        self.nan, self.reorder = nan, reorder  # (seed, step) with a NaN observation; pool steps answered reversed
+        self.spec = SimpleNamespace(config=SimpleNamespace(max_num_players=1))
+        self._spec = SimpleNamespace(_action_spec=[(np.int32,), (np.int32,), (np.int32 if discrete else np.float32,)])
+        k = np.arange(self.seeds.size)[:, None] + np.arange(d)[None, :]
+        self.x = np.sin(self.seeds[:, None] * 0.37 + k)  # each env's state
+        self.t = np.zeros(self.seeds.size, dtype=np.int64)
+        self.sent: tuple[np.ndarray, Any] | None = None
+        self.steps = 0
+
+    def reset(self) -> tuple[np.ndarray, dict]:
+        return self.x.astype(np.float32), {"env_id": np.arange(self.seeds.size, dtype=np.int32)}
+
+    def _send(self, message: list) -> None:
+        assert self.sent is None, "sent twice without receiving"
+        ids, players, acts = message
+        assert ids.dtype == np.int32 and np.array_equal(ids, players)
+        assert acts.dtype == self._spec._action_spec[-1][0] and acts.shape[0] == ids.size
+        self.sent = (ids.copy(), acts)  # the actions are read when the step runs, as envpool's threads do
+
+    def _recv(self) -> list:
+        assert self.sent is not None, "received a step nobody sent"
+        ids, acts = self.sent
+        self.sent = None
+        self.steps += 1
+        a = np.asarray(acts, dtype=np.float64).reshape(ids.size, -1)
+        x = self.x[ids] * 0.9 + 0.05 * (a.mean(axis=1, keepdims=True) - 0.5) + 0.01 * np.cos(self.t[ids, None])
+        self.x[ids] = x
+        self.t[ids] += 1
+        t, s = self.t[ids], self.seeds[ids]
+        obs = x.astype(np.float32)
+        for i, (seed, step) in enumerate(zip(s.tolist(), t.tolist())):
+            if (seed, step) in self.nan:
+                obs[i, 0] = np.nan
+        reward = (np.cos(x.sum(axis=1)) - 0.1 * np.abs(a).sum(axis=1)).astype(np.float32)
+        done = t >= 3 + s % 23
+        trunc = ~done & (t >= 20)
+        order = np.arange(ids.size)[::-1] if self.steps in self.reorder else np.arange(ids.size)
+        out = {"obs": obs, "reward": reward, "done": done, "info:env_id": ids, "trunc": trunc, "elapsed_step": t}
+        return [np.ascontiguousarray(out[key][order]) for key in self._state_keys]
+
+
+class FakeRunner(backend.EnvpoolRunner):
+    """The envpool runner on `FakePool`s (LunarLander's spaces if discrete, else BipedalWalker's)."""
+
+    def __init__(self, discrete: bool, nsteps: int = 0, nan: set | None = None, reorder: set | None = None) -> None:
+        Runner.__init__(self, "LunarLander-v3" if discrete else "BipedalWalker-v3", {}, nsteps)
+        d = 8 if discrete else 24
+        self.obs_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
+        self.act_space = gym.spaces.Discrete(4) if discrete else gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.d, self.discrete, self.nan, self.reorder = d, discrete, nan or set(), reorder or set()
+        self.num_threads = 0
+        self.pools: list[FakePool] = []
+
+    def make_pool(self, seeds: np.ndarray) -> FakePool:
+        pool = FakePool(seeds, self.d, self.discrete, self.nan, self.reorder)
+        self.pools.append(pool)
+        return pool
+
+
+def _population(discrete: bool, leaf: str, P: int = 7, E: int = 3) -> tuple[TreeLayout, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(5)
+    tree = Tree.complete(2, 8 if discrete else 24, 4, leaf, rng, 0.1)
+    tree.add_node(rng)
+    W = tree.get_weights()[None, :] + 0.5 * rng.standard_normal((P, tree.n_weights))
+    seeds = np.arange(P * E, dtype=np.int64) * 7 + 1
+    return TreeLayout.of(tree), np.repeat(W, 1, axis=0)[np.arange(P * E) // E], seeds
+
+
+def _run(runner: FakeRunner, leaf: str = "linear", **kw: Any) -> lockstep.Episodes:
+    layout, W, seeds = _population(runner.discrete, leaf)
+    return runner.run(layout, W, seeds, count=True, collect=True, **kw)
+
+
+def _same(a: lockstep.Episodes, b: lockstep.Episodes) -> None:
+    for field in ("returns", "lengths", "nonfinite", "counts", "obs_sum", "obs_sq"):
+        x, y = np.asarray(getattr(a, field)), np.asarray(getattr(b, field))
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), field
+
+
+CASES = [
+    pytest.param(True, 0, set(), set(), id="discrete"),
+    pytest.param(False, 0, set(), set(), id="continuous"),
+    pytest.param(True, 9, set(), set(), id="step-limit"),
+    pytest.param(False, 0, {(8, 2), (36, 5), (1, 1)}, set(), id="nan-observations"),
+    pytest.param(True, 0, set(), {3, 4, 11}, id="reordered-answers"),
+    pytest.param(False, 6, {(15, 3)}, {2}, id="all-at-once"),
+]
+
+
+@needs_kernel
+@pytest.mark.parametrize(("discrete", "nsteps", "nan", "reorder"), CASES)
+def test_the_kernel_loop_equals_the_python_loop_and_numpy(
+    discrete: bool, nsteps: int, nan: set, reorder: set, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every field of a whole evaluation (returns, lengths, non-finite flags, visits, observation
+    sums) in every way the loop can leave the kernel, and no step left in flight."""
+    runs = []
+    for in_c, built in [(True, True), (False, True), (False, False)]:
+        with monkeypatch.context() as m:
+            m.setattr(backend, "LOOP_IN_C", in_c)
+            if not built:
+                for module in (compiled, lockstep, backend):
+                    m.setattr(module, "kernel", None)
+            runner = FakeRunner(discrete, nsteps, nan, reorder)
+            runs.append(_run(runner))
+            assert runner.pools and all(p.sent is None for p in runner.pools)
+    _same(runs[0], runs[1])
+    _same(runs[0], runs[2])
+    if nan:
+        assert runs[0].nonfinite.any()
+    if nsteps:
+        assert runs[0].lengths.max() == nsteps
+
+
+@needs_kernel
+def test_the_kernel_loop_takes_the_steps(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With nothing to go the long way, no lane steps in Python: the loop in C took every step
+    (and both lanes: the rows are split into two pools)."""
+    calls: list[int] = []
+    step = backend._Lane.step
+    monkeypatch.setattr(backend._Lane, "step", lambda lane: calls.append(1) or step(lane))
+    runner = FakeRunner(False)
+    ep = _run(runner)
+    assert not calls and len(runner.pools) == backend.LANES and (ep.lengths > 0).all()
+    runner = FakeRunner(False, reorder={2})
+    _run(runner)
+    assert calls == []  # a reordered answer is booked the long way in `_run_in_c`, then back to C
+
+
+@needs_kernel
+def test_perceptron_leaves_stay_in_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A model the kernel does not step (perceptron leaves: numpy's sigmoid) keeps the Python loop."""
+    calls: list[int] = []
+    step = backend._Lane.step
+    monkeypatch.setattr(backend._Lane, "step", lambda lane: calls.append(1) or step(lane))
+    _run(FakeRunner(True), leaf="perceptron")
+    assert calls
+
+
+@needs_kernel
+@pytest.mark.parametrize("why", ["signal", "budget"])
+def test_the_kernel_loop_aborts_and_leaves_no_step_in_flight(why: str) -> None:
+    """A stop or a passed step budget inside the loop raises Aborted with that reason; every
+    pool's step in flight is collected, and the next evaluation is the same as a fresh one."""
+    runner = FakeRunner(True)
+    runner.control = lockstep.Control()
+    if why == "signal":
+        runner.control.stop()
+    else:
+        runner.control.begin(limit=40)
+    with pytest.raises(lockstep.Aborted, match=why):
+        _run(runner)
+    assert all(p.sent is None for p in runner.pools)
+    runner.control.clear()
+    runner.control.begin()
+    again = _run(runner)
+    _same(again, _run(FakeRunner(True)))
