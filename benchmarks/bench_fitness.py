@@ -411,9 +411,10 @@ def bench_envpool(
     Also times envpool stepping the same episodes with no policy at all (its recorded actions
     replayed into fresh pools with the same seeds, the same pools in flight together, through
     the runner's own pool calls, `runners.envpool.step_calls`, and the flat ones where the
-    runner's loop in C makes those): gymnasium's time over that is the speedup a free policy would give, the ceiling of the generation speedup, and that time
-    over the full envpool generation's, timed side by side, is the share of the generation
-    the simulator itself takes (1 = the policy and the lockstep bookkeeping cost nothing).
+    runner's loop in C makes those): gymnasium's time over that is the speedup a free policy
+    would give, the ceiling of the generation speedup, and that time over the full envpool
+    generation's, timed side by side, is the share of the generation the simulator itself
+    takes (1 = the policy and the lockstep bookkeeping cost nothing).
     """
     try:
         import envpool  # noqa: F401

@@ -191,7 +191,7 @@ class EnvpoolRunner(Runner):
 LANES = 2
 LANE_MIN_ROWS = 4
 #: step the lanes in the C kernel's loop (`_run_in_c`) where it can; False: one Python call
-#: per lane step (the same results, bit for bit: tests/test_step_kernel.py)
+#: per lane step (the same results, bit for bit: tests/test_lane_loop.py)
 LOOP_IN_C = True
 
 
