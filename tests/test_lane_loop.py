@@ -106,9 +106,9 @@ def _population(discrete: bool, leaf: str, P: int = 7, E: int = 3) -> tuple[Tree
     return TreeLayout.of(tree), np.repeat(W, 1, axis=0)[np.arange(P * E) // E], seeds
 
 
-def _run(runner: FakeRunner, leaf: str = "linear", **kw: Any) -> lockstep.Episodes:
-    layout, W, seeds = _population(runner.discrete, leaf)
-    return runner.run(layout, W, seeds, count=True, collect=True, **kw)
+def _run(runner: FakeRunner, leaf: str = "linear", P: int = 7, E: int = 3) -> lockstep.Episodes:
+    layout, W, seeds = _population(runner.discrete, leaf, P, E)
+    return runner.run(layout, W, seeds, count=True, collect=True)
 
 
 def _same(a: lockstep.Episodes, b: lockstep.Episodes) -> None:
@@ -165,6 +165,19 @@ def test_the_kernel_loop_takes_the_steps(monkeypatch: pytest.MonkeyPatch) -> Non
     runner = FakeRunner(False, reorder={2})
     _run(runner)
     assert calls == []  # a reordered answer is booked the long way in `_run_in_c`, then back to C
+
+
+@needs_kernel
+@pytest.mark.parametrize("P", [1, 2])
+def test_one_lane_and_one_row(P: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fewer rows than two lanes need (`LANE_MIN_ROWS` each): one pool, and one row alone."""
+    runs = []
+    for in_c in (True, False):
+        monkeypatch.setattr(backend, "LOOP_IN_C", in_c)
+        runner = FakeRunner(False, 0, {(8, 2)})
+        runs.append(_run(runner, P=P, E=3 if P == 2 else 1))
+        assert len(runner.pools) == 1 and runner.pools[0].sent is None
+    _same(runs[0], runs[1])
 
 
 @needs_kernel
