@@ -511,14 +511,18 @@ static int parse_rows(Views *V, Py_ssize_t n, Py_ssize_t d, PyObject *oids, PyOb
 
 /* One step of the n live rows of R at lockstep step t (see `step`): the pool's answer (g, dn,
  * tr: n each; obs: n * d values and rew: n, float32 where single_*). Returns the rows kept, -1
- * (the long way: nothing written), -2 (stopped), -3 (past the step limit), or -4 (error set). */
-static Py_ssize_t step_rows(Rows *R, Py_ssize_t n, Py_ssize_t t, const int32_t *g, const char *dn, const char *tr,
-                            const void *obs, int single_obs, const void *rew, int single_rew)
+ * (the long way: nothing written; also when the first row reaches the `limit` steps of
+ * episodes, if limit > 0), -2 (stopped), -3 (past the step budget), or -4 (error set). */
+static Py_ssize_t step_rows(Rows *R, Py_ssize_t n, Py_ssize_t t, Py_ssize_t limit, const int32_t *g, const char *dn,
+                            const char *tr, const void *obs, int single_obs, const void *rew, int single_rew)
 {
     const Py_ssize_t d = R->d, m = n * d, K = R->K;
     Act *A = &R->A;
     double *ret = R->ret, *obs64 = R->obs64, *sum = R->sum, *sq = R->sq;
     int64_t *live = R->live, *start = R->start;
+    if (limit > 0 && n > 0 && t - start[0] >= limit) { /* rows join at the end: start[0] is the least */
+        return -1;
+    }
     for (Py_ssize_t k = 0; k < n; k++) { /* everything checked before anything is written */
         if (g[k] != R->ids[k] || !isfinite(ret[k] + at(rew, single_rew, k))) {
             return -1;
@@ -627,17 +631,18 @@ static int parse_answer(Views *V, Py_ssize_t n, Py_ssize_t d, PyObject *ogot, Py
     return 0;
 }
 
-/* step(n, d, got, ids, done, trunc, obs, rewards, obs64, ret, live, start, t, results, moments,
- *      tree, ctl) -> int
+/* step(n, d, got, ids, done, trunc, obs, rewards, obs64, ret, live, start, t, limit, results,
+ *      moments, tree, ctl) -> int
  *
- * One lockstep step of n live rows in one call (`Lockstep.fast_step`), if the pool answered for
- * `ids` in order (got == ids) and every observation (n * d, float32 or float64) and every
- * return + reward is finite; else -1 and nothing is written (the caller books the step the long
- * way). Then, in order: the control's tick (ctl = (stop, steps, limit) shared values, or None):
- * -2 if stopped, -3 if the steps pass the limit (the count is kept, nothing else written); ret
- * += rewards; obs64 = obs as float64; the rows that are done or truncated get their results
- * (results = (returns, lengths, counts, obs_sum, obs_sq) by row `live[k]`: the return, t -
- * start[k], the node visits and observation sums; Nones where not kept); every live array
+ * One lockstep step t of n live rows in one call (`Lockstep.fast_step`), if the pool answered
+ * for `ids` in order (got == ids), every observation (n * d, float32 or float64) and every
+ * return + reward is finite, and no row reaches the `limit` steps of an episode (limit > 0);
+ * else -1 and nothing is written (the caller books the step the long way). Then, in order:
+ * the control's tick (ctl = (stop, steps, limit) shared values, or None): -2 if stopped, -3 if
+ * the steps pass the step budget (the count is kept, nothing else written); ret += rewards;
+ * obs64 = obs as float64; the rows that are done or truncated get their results (results =
+ * (returns, lengths, counts, obs_sum, obs_sq) by row `live[k]`: the return, t - start[k], the
+ * node visits and observation sums; Nones where not kept); every live array
  * (live, ret, start, ids, obs64, the tree's weights and counts, moments = (sum, sq) or None)
  * keeps its other rows, moved to the front; the kept rows add obs64 to their moments; and the
  * tree (act's tuple) acts on them. Returns the number of rows kept, m (the arrays' first m rows
@@ -645,11 +650,12 @@ static int parse_answer(Views *V, Py_ssize_t n, Py_ssize_t d, PyObject *ogot, Py
  */
 static PyObject *step(PyObject *self, PyObject *args)
 {
-    Py_ssize_t n, d, t;
+    Py_ssize_t n, d, t, limit;
     PyObject *ogot, *oids, *odone, *otrunc, *oobs, *orew, *oobs64, *oret, *olive, *ostart, *results, *moments, *tree,
         *ctl;
-    if (!PyArg_ParseTuple(args, "nnOOOOOOOOOOnO!OO!O", &n, &d, &ogot, &oids, &odone, &otrunc, &oobs, &orew, &oobs64,
-                          &oret, &olive, &ostart, &t, &PyTuple_Type, &results, &moments, &PyTuple_Type, &tree, &ctl)) {
+    if (!PyArg_ParseTuple(args, "nnOOOOOOOOOOnnO!OO!O", &n, &d, &ogot, &oids, &odone, &otrunc, &oobs, &orew,
+                          &oobs64, &oret, &olive, &ostart, &t, &limit, &PyTuple_Type, &results, &moments,
+                          &PyTuple_Type, &tree, &ctl)) {
         return NULL;
     }
     Views V = {.got = 0};
@@ -668,7 +674,7 @@ static PyObject *step(PyObject *self, PyObject *args)
     if (answer < 0) {
         goto done;
     }
-    if (answer == 0 && (code = step_rows(&R, n, t, g, dn, tr, obs, single_obs, rew, single_rew)) == -4) {
+    if (answer == 0 && (code = step_rows(&R, n, t, limit, g, dn, tr, obs, single_obs, rew, single_rew)) == -4) {
         goto done;
     }
     result = PyLong_FromSsize_t(code);
@@ -814,11 +820,11 @@ static PyObject *run(PyObject *self, PyObject *args)
             int parsed_answer = ok ? parse_answer(&W, L->n, L->R.d, items[0], items[1], items[2], items[3], items[4],
                                                   &g, &dn, &tr, &obs, &single_obs, &rew, &single_rew)
                                    : -1;
-            if (parsed_answer == 1 || (parsed_answer == 0 && L->limit && L->t + 1 - L->R.start[0] >= L->limit)) {
+            if (parsed_answer == 1) {
                 kept = -1;
             }
             else if (parsed_answer == 0) {
-                kept = step_rows(&L->R, L->n, L->t + 1, g, dn, tr, obs, single_obs, rew, single_rew);
+                kept = step_rows(&L->R, L->n, L->t + 1, L->limit, g, dn, tr, obs, single_obs, rew, single_rew);
             }
             release(&W);
             if (kept == -1) {

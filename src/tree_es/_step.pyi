@@ -17,6 +17,7 @@ def step(
     live: Any,
     start: Any,
     t: int,
+    limit: int,
     results: tuple[Any, ...],
     moments: tuple[Any, Any] | None,
     tree: tuple[Any, ...],

@@ -289,7 +289,7 @@ class Lockstep:
         the m rows that go on, and m; or None (nothing booked: take the long way). Same
         arithmetic, same results as the long way (tests/test_step_kernel.py)."""
         args = self._fast if self._fast is not None else self._fast_args()
-        if args is None or (self.limit and self.t + 1 - self.start[0] >= self.limit):
+        if args is None:
             return None
         tree, moments, shape, dtype = args
         n = self.live.size
@@ -297,7 +297,7 @@ class Lockstep:
         assert kernel is not None  # _fast_args checked it
         m = kernel.step(
             n, obs.shape[-1], got, ids, done, trunc, obs, rewards, obs64, self.ret, self.live, self.start, self.t + 1,
-            self._results, moments, (*tree, acts), self._ctl,
+            self.limit, self._results, moments, (*tree, acts), self._ctl,
         )  # fmt: skip
         if m < 0:
             if m == -1:
