@@ -46,3 +46,20 @@ def test_a_run_writes_the_same_files_whatever_blas_threads_its_job_has(tmp_path:
     assert record["workers"] == 2
     if sys.platform.startswith("linux"):
         assert record["blas"]["threads"] == 1
+
+
+def _core_in_fresh_process(env: dict[str, str]) -> str:
+    code = "import tree_es, numpy; from tree_es import blas; print(blas.info()['core'])"
+    return subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.strip()
+
+
+def test_every_avx2_machine_runs_the_same_kernels() -> None:
+    from tree_es import _kernels
+
+    if not _kernels._has_avx2():
+        pytest.skip("no AVX2: OpenBLAS keeps its own choice")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+    assert _core_in_fresh_process(env) == _kernels.KERNELS
+    assert _core_in_fresh_process({**env, "OPENBLAS_CORETYPE": "Sandybridge"}) == "Sandybridge"  # the user's wins

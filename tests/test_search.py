@@ -122,12 +122,12 @@ def test_warm_growth_carries_the_search_distribution_over() -> None:
     evaluator = Evaluator(cfg.env, {})
     state = search._initial_state(cfg, evaluator)
     for _ in range(5):  # let CMA-ES learn some covariance
-        X = state.es.ask()
-        state.es.tell(X, [float(np.sum(np.asarray(x) ** 2)) for x in X])
-    old_cov = state.es.sigma**2 * state.es.sm.C
+        X = state.opt.ask()
+        state.opt.tell(X, [float(np.sum(np.asarray(x) ** 2)) for x in X])
+    old_cov = state.opt.distribution()
     model = state.model.copy()
     source, group = model.grow(np.random.default_rng(0))
-    new_cov = search._warm_covariance(state.es, source, group)
+    new_cov = search._warm_covariance(state.opt.distribution(), source, group)
     kept = np.flatnonzero(group == 0)
     np.testing.assert_array_equal(new_cov[np.ix_(kept, kept)], old_cov[np.ix_(source[kept], source[kept])])
     for g in (1, 2):  # copies carry their source's block and no correlation with the rest

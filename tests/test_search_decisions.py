@@ -10,6 +10,7 @@ solved, when CMA-ES restarts, and how the budget is counted.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
@@ -189,7 +190,7 @@ def test_shape_best_tracks_the_current_shape_and_survives_growth() -> None:
     grown_w, val = state.current_best
     assert val == 2.0 and state.model.n_nodes == 5
     np.testing.assert_array_equal(grown_w, state.model.get_weights())
-    np.testing.assert_array_equal(np.asarray(state.es.mean), grown_w)  # CMA-ES restarts from it
+    np.testing.assert_array_equal(np.asarray(state.opt.mean), grown_w)  # CMA-ES restarts from it
     X = np.random.default_rng(0).normal(size=(64, 2)) * 3
     grown = state.model.copy()
     for x in X:  # the grown tree computes what the best validated weights computed
@@ -287,9 +288,9 @@ def test_visits_growth_splits_the_most_visited_leaf(visits: list[int], grown_sid
 
 def test_growth_sigma_and_sigma0_after_growth_and_restart() -> None:
     config, ev, state = setup(growth_sigma=0.05, sigma0=0.3)
-    assert search._grow_or_restart(config, ev, state) is True and state.es.sigma == 0.05
+    assert search._grow_or_restart(config, ev, state) is True and state.opt.sigma == 0.05
     config, ev, state = setup(growth_sigma=0.05, sigma0=0.3, model="linear")
-    assert search._grow_or_restart(config, ev, state) is False and state.es.sigma == 0.3
+    assert search._grow_or_restart(config, ev, state) is False and state.opt.sigma == 0.3
 
 
 # ---- early stop: validation mean - 1 SE >= threshold -----------------------------------------
@@ -347,7 +348,7 @@ def test_train_stops_once_confidently_solved(tmp_path: Path, monkeypatch: pytest
 
 # ---- restarts -------------------------------------------------------------------------------------
 def force_pycma_stop(state: search.State) -> None:
-    state.es.stop = lambda *a, **k: {"tolstagnation": 1}  # this ES instance only
+    state.opt.stop = lambda *a, **k: {"tolstagnation": 1}  # this ES instance only
 
 
 @pytest.mark.parametrize("model", ["linear", "mlp"])
@@ -355,14 +356,14 @@ def test_pycma_stop_restarts_a_non_growing_model_from_its_best_validated_weights
     config, ev, state = setup(model=model, hidden=(3,), sigma0=0.7)
     step(config, ev, state)
     step(config, ev, state)
-    old_es = state.es
+    old_opt = state.opt
     force_pycma_stop(state)
     row = step(config, ev, state)
     assert row["restarted"] and not row["grew"]
-    assert state.restarts == 1 and state.growths == 0 and state.es is not old_es
+    assert state.restarts == 1 and state.growths == 0 and state.opt is not old_opt
     assert not math.isnan(row["val_score"])  # a stop forces a validation first
-    np.testing.assert_array_equal(np.asarray(state.es.mean), state.current_best[0])
-    assert state.es.sigma == 0.7 and state.ref_score == -math.inf and state.stall == 0
+    np.testing.assert_array_equal(np.asarray(state.opt.mean), state.current_best[0])
+    assert state.opt.sigma == 0.7 and state.ref_score == -math.inf and state.stall == 0
     step(config, ev, state)
     assert state.restarts == 1  # the new ES runs on
 
@@ -391,10 +392,10 @@ def test_restart_streams_differ_and_are_seeded() -> None:
     search._grow_or_restart(config, ev, a)
     _, _, b = setup(model="linear")
     search._grow_or_restart(config, ev, b)
-    xa, xb = np.asarray(a.es.ask()), np.asarray(b.es.ask())
+    xa, xb = np.asarray(a.opt.ask()), np.asarray(b.opt.ask())
     np.testing.assert_array_equal(xa, xb)  # same run seed: same restart
     _, _, c = setup(model="linear")
-    first = np.asarray(c.es.ask())
+    first = np.asarray(c.opt.ask())
     assert not np.array_equal(first, xa)  # the restart draws from its own stream
 
 
@@ -467,8 +468,8 @@ def test_cma_is_told_negated_scores_and_broken_individuals_come_last() -> None:
     scores = np.array([[3.0], [np.nan], [1.0], [2.0]])
     config, ev, state = setup(Scripted(train=lambda k, W, s: scores))
     told: list = []
-    real_tell = state.es.tell
-    state.es.tell = lambda X, f: (told.append(list(f)), real_tell(X, f))  # type: ignore[method-assign]
+    real_tell = state.opt.tell
+    state.opt.tell = lambda X, f: (told.append(list(f)), real_tell(X, f))  # type: ignore[method-assign]
     row = step(config, ev, state)
     assert told == [[-3.0, -0.0, -1.0, -2.0]]  # the NaN individual: worst finite - 1 = 0
     assert (row["best"], row["mean"], row["std"]) == (3.0, 2.0, pytest.approx(np.std([3.0, 1.0, 2.0])))
@@ -479,8 +480,8 @@ def test_cma_is_told_negated_scores_and_broken_individuals_come_last() -> None:
 def test_an_all_broken_generation_is_told_the_worst_value() -> None:
     config, ev, state = setup(Scripted(train=per_call(np.nan)))
     told: list = []
-    real_tell = state.es.tell
-    state.es.tell = lambda X, f: (told.append(list(f)), real_tell(X, f))  # type: ignore[method-assign]
+    real_tell = state.opt.tell
+    state.opt.tell = lambda X, f: (told.append(list(f)), real_tell(X, f))  # type: ignore[method-assign]
     row = step(config, ev, state)
     assert told == [[-search.WORST] * 4]
     assert row["best"] == -math.inf and math.isnan(row["mean"]) and state.best_so_far == -math.inf
@@ -499,7 +500,7 @@ def test_a_signal_mid_generation_leaves_no_trace() -> None:
     config, ev, state = setup()
     step(config, ev, state)
     before = (state.generation, state.env_steps, state.evaluations, list(state.log))
-    expected = np.asarray(search.copy.deepcopy(state.es).ask())  # what the next generation draws
+    expected = np.asarray(state.opt.copy().ask())  # what the next generation draws
     ev.abort["train"] = "signal"
     with pytest.raises(search.Aborted) as stop:
         step(config, ev, state)
@@ -520,7 +521,7 @@ def test_solved_on_the_final_validation_of_a_spent_budget() -> None:
     assert step(config, ev, state, threshold=200.0) is None  # dropped
     assert state.generation == 1 and state.env_steps == 120 and state.stop_reason == "max_env_steps"
     assert ev.calls[-1][0] == "validation" and ev.calls[-1][1].shape == (1, state.model.n_weights)
-    np.testing.assert_array_equal(ev.calls[-1][1][0], np.asarray(state.es.mean))  # CMA-ES's mean
+    np.testing.assert_array_equal(ev.calls[-1][1][0], np.asarray(state.opt.mean))  # CMA-ES's mean
     assert state.incumbent["val"] == 300.0 and state.solved_steps == 120 and state.solved_generation == 1
     assert state.solved_wall is not None and state.confidently_solved
 
@@ -748,15 +749,15 @@ def test_warm_growth_restarts_cma_with_the_carried_distribution() -> None:
     config, ev, state = setup(growth_restart="warm", init_depth=1)
     for _ in range(4):  # let CMA-ES adapt a covariance
         step(config, ev, state)
-    shadow = search.copy.deepcopy(state)  # the same growth on a copy gives the expected distribution
+    shadow = copy.deepcopy(state)  # the same growth on a copy gives the expected distribution
     shadow.model.set_weights(shadow.current_best[0])
     source, group = shadow.model.grow(shadow.growth_rng, init_scale=config.init_scale)
-    expected = search._warm_covariance(shadow.es, source, group)
+    expected = search._warm_covariance(shadow.opt.distribution(), source, group)
     assert search._grow_or_restart(config, ev, state) is True
     np.testing.assert_array_equal(state.model.get_weights(), shadow.model.get_weights())
-    np.testing.assert_array_equal(np.asarray(state.es.mean), shadow.model.get_weights())
-    assert state.es.sigma == pytest.approx(np.sqrt(np.mean(np.diag(expected))), rel=1e-12)
-    np.testing.assert_allclose(state.es.sigma**2 * state.es.sm.C, expected, rtol=1e-10, atol=1e-300)
+    np.testing.assert_array_equal(np.asarray(state.opt.mean), shadow.model.get_weights())
+    assert state.opt.sigma == pytest.approx(np.sqrt(np.mean(np.diag(expected))), rel=1e-12)
+    np.testing.assert_allclose(state.opt.distribution(), expected, rtol=1e-10, atol=1e-300)
 
 
 def test_visits_growth_counts_on_the_validation_seeds_and_adds_their_steps() -> None:
@@ -961,10 +962,8 @@ def test_training_backend_looks_for_envpool_only_when_it_is_asked_for(
     assert capsys.readouterr().err == ""
 
 
-@pytest.mark.parametrize("sm", [SimpleNamespace(), SimpleNamespace(C=np.ones(3)), SimpleNamespace(C=[[1.0]])])
-def test_warm_covariance_is_none_without_a_full_covariance_matrix(sm: SimpleNamespace) -> None:
-    es = SimpleNamespace(sm=sm, sigma=0.5)
-    assert search._warm_covariance(es, np.array([0, 1, -1]), np.array([0, 0, 1])) is None  # type: ignore[arg-type]
+def test_warm_covariance_is_none_without_a_distribution() -> None:
+    assert search._warm_covariance(None, np.array([0, 1, -1]), np.array([0, 0, 1])) is None
 
 
 def test_the_first_signal_sets_the_flag_and_the_second_gives_up() -> None:
@@ -1096,3 +1095,40 @@ def test_an_all_broken_generation_computes_no_statistic_of_an_empty_population()
         warnings.simplefilter("error")  # numpy's "Mean of empty slice" would be an error
         row = step(config, ev, state)
     assert math.isnan(row["mean"]) and math.isnan(row["std"]) and row["best"] == -math.inf
+
+
+# ---- restart schedules (tree_es.optimizer.Restarts) through the loop -------------------------------
+def test_a_stalled_incumbent_restarts_a_linear_model_with_a_doubled_population() -> None:
+    config, ev, state = setup(
+        Scripted(validation=per_call(1.0)), model="linear", restarts="ipop", restart_patience=3, validate_every=1
+    )
+    got = [step(config, ev, state) for _ in range(8)]
+    popsizes = [r["popsize"] for r in got if r is not None]
+    restarted = [r["generation"] for r in got if r is not None and r["restarted"]]
+    assert restarted == [4, 7]  # generation 1 sets the incumbent; 3 generations without a better one
+    assert popsizes == [4, 4, 4, 4, 8, 8, 8, 16]
+    assert state.restarts == 2 and state.growths == 0
+
+
+def test_a_tree_that_can_still_grow_grows_instead_of_restarting_on_a_stalled_incumbent() -> None:
+    config, ev, state = setup(
+        Scripted(validation=per_call(1.0)), restarts="ipop", restart_patience=2, patience=100, validate_every=1
+    )
+    for _ in range(5):
+        row = step(config, ev, state)
+        assert row is not None and not row["restarted"]
+    assert state.restarts == 0
+
+
+def test_a_growth_restart_keeps_the_step_size_with_growth_restart_sigma() -> None:
+    config, ev, state = setup(growth_restart="sigma", sigma0=0.9)
+    for _ in range(3):
+        step(config, ev, state)
+    sigma = state.opt.sigma
+    assert sigma != 0.9
+    assert search._grow_or_restart(config, ev, state) is True
+    assert state.opt.sigma == sigma
+    cov = state.opt.distribution()
+    assert cov is not None
+    np.testing.assert_array_equal(cov, np.diag(np.diag(cov)))  # a fresh covariance: no correlations
+    np.testing.assert_allclose(np.diag(cov), sigma**2, rtol=1e-3)

@@ -360,7 +360,7 @@ def test_warm_growth_of_a_single_leaf_gives_the_fresh_root_the_mean_variance() -
         X = es.ask()
         es.tell(X, [float(np.sum(np.asarray(x) ** 2)) for x in X])
     source, group = model.grow(np.random.default_rng(1))
-    cov = search._warm_covariance(es, source, group)
+    cov = search._warm_covariance(es.sigma**2 * es.sm.C, source, group)
     fresh = np.flatnonzero(source < 0)
     assert fresh.size == 3  # the new root split: 2 coefficients and a bias
     old = es.sigma**2 * es.sm.C

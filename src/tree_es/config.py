@@ -20,13 +20,16 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, Literal
 
+from .optimizer import Settings
+
 Model = Literal["tree", "linear", "mlp"]
 Leaf = Literal["constant", "linear", "perceptron"]
 Growth = Literal["off", "random", "visits"]
 Backend = Literal["gymnasium", "envpool"]
 ObsScaling = Literal["none", "bounds", "running"]
 Stagnation = Literal["train", "validation"]
-GrowthRestart = Literal["cold", "warm"]
+GrowthRestart = Literal["cold", "warm", "sigma"]
+Restart = Literal["none", "ipop", "bipop"]
 Wrapper = Literal["FlattenObservation", "TimeAwareObservation", "GrayscaleObservation"]
 """Gymnasium observation wrappers (gymnasium.wrappers, no arguments) a run may apply, in order."""
 
@@ -37,10 +40,40 @@ BACKENDS: tuple[str, ...] = typing.get_args(Backend)
 OBS_SCALINGS: tuple[str, ...] = typing.get_args(ObsScaling)
 STAGNATION: tuple[str, ...] = typing.get_args(Stagnation)
 GROWTH_RESTARTS: tuple[str, ...] = typing.get_args(GrowthRestart)
+RESTARTS: tuple[str, ...] = typing.get_args(Restart)
 WRAPPERS: tuple[str, ...] = typing.get_args(Wrapper)
 TREE: tuple[str, ...] = ("tree",)
 
 TRUE, FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+NAN_IS_NULL: tuple[str, ...] = ("solve_threshold", "fall_penalty")
+"""Float fields whose nan ("the environment's own") is null in JSON."""
+
+_MISSING = object()
+
+#: observation index of the hull's horizontal velocity, per environment whose training
+#: episodes can be shaped (`fall_penalty`, `progress_steps`); its sum over steps is the
+#: distance walked, in the observation's units
+FORWARD_VELOCITY: dict[str, int] = {"BipedalWalker-v3": 2, "BipedalWalkerHardcore-v3": 2}
+#: the reward BipedalWalker gives, alone, on the step it falls or leaves the terrain
+FALL_REWARD = -100.0
+#: BipedalWalker's course from the start to the finish line (84 world units) in summed
+#: horizontal-velocity observations (the observation is 0.3 * vel.x * VIEWPORT_W / SCALE /
+#: FPS and a step moves the hull vel.x / FPS: 6 per world unit)
+COURSE = 504.0
+#: share of the course a walker must cover in a test episode that reaches the step limit to
+#: count as walking rather than standing
+WALK_SHARE = 0.1
+
+
+def shaping_problem(env: str) -> str | None:
+    """Why training episodes of `env` cannot be shaped, or None."""
+    if env in FORWARD_VELOCITY:
+        return None
+    return (
+        f"fall_penalty and progress_steps: training episodes can be shaped only for "
+        f"{', '.join(FORWARD_VELOCITY)}, not {env}"
+    )
 
 
 class ConfigError(ValueError):
@@ -169,10 +202,39 @@ class TrainConfig:
         hyper=1,
     )
     sigma0: float = setting("Initial CMA-ES step size.", 0.5, gt=0, hyper=2)
+    restarts: Restart = setting(
+        "Population of CMA-ES restarts that are not growths (on pycma's stop conditions or a "
+        "stalled incumbent): none (the same), ipop (doubled at each restart) or bipop "
+        "(alternating doubled populations with small ones at smaller step sizes).",
+        "none",
+        hyper=24,
+    )
+    restart_patience: int = setting(
+        "Restart CMA-ES when the incumbent's validation score has not improved for this many "
+        "generations and the model cannot grow (0 = only on pycma's own stop conditions).",
+        0,
+        ge=1,
+        special={0: "only pycma's stop conditions"},
+        hyper=25,
+    )
+    diagonal: int = setting(
+        "Separable CMA-ES (a diagonal covariance, pycma's CMA_diagonal): 0 = full covariance, "
+        "-1 = separable in every generation, N >= 2 = separable for the first N generations of "
+        "each start.",
+        0,
+        ge=2,
+        special={0: "full covariance", -1: "separable throughout"},
+        hyper=26,
+    )
+    mirrored: bool = setting(
+        "Mirrored sampling: half of each population is the other half reflected through the mean.",
+        False,
+        hyper=27,
+    )
     growth_restart: GrowthRestart = setting(
         "How CMA-ES restarts after a growth: cold (fresh covariance and sigma0, as in the "
-        "thesis) or warm (keep step size and covariance of the old weights; copied nodes "
-        "inherit their source's).",
+        "thesis), warm (keep step size and covariance of the old weights; copied nodes "
+        "inherit their source's) or sigma (keep the step size, fresh covariance).",
         "cold",
         models=TREE,
         hyper=22,
@@ -244,6 +306,24 @@ class TrainConfig:
         "none",
         hyper=23,
     )
+    fall_penalty: float = setting(
+        "Training episodes only: the reward of a fall (BipedalWalker's -100) is replaced by this "
+        "(nan = the environment's own); validation and test episodes are never changed.",
+        math.nan,
+        ge=-1000,
+        le=1000,
+        special={math.nan: "the environment's own"},
+        hyper=28,
+        cell="a number; empty = the environment's own",
+    )
+    progress_steps: int = setting(
+        "Training episodes only: end an episode when the hull has not moved forward past its "
+        "furthest point for this many steps (0 = never; BipedalWalker only).",
+        0,
+        ge=1,
+        special={0: "never"},
+        hyper=29,
+    )
     backend: Backend = setting("Simulator: gymnasium (reference) or envpool (batched C++).", "gymnasium", hyper=20)
     seed: int = setting("Run seed; every random stream of the run is derived from it.", 0, ge=0, column=False)
     checkpoint_every: int = setting("Write a checkpoint every this many generations.", 10, ge=1)
@@ -266,6 +346,8 @@ class TrainConfig:
             raise ConfigError("max_env_steps and max_generations are both 0: the run would never stop")
         if self.wrappers and self.backend != "gymnasium":
             raise ConfigError(f"wrappers: only the gymnasium backend applies wrappers, not {self.backend}")
+        if (self.progress_steps or not math.isnan(self.fall_penalty)) and shaping_problem(self.env):
+            raise ConfigError(shaping_problem(self.env))
         if self.model == "linear":
             object.__setattr__(self, "leaf", "linear")
             object.__setattr__(self, "init_depth", 0)
@@ -282,16 +364,19 @@ class TrainConfig:
         """Short name of the model variant used in figures: tree/linear, linear, mlp."""
         return f"tree/{self.leaf}" if self.model == "tree" else self.model
 
-    def cma_popsize(self, n_weights: int) -> int:
-        """The population CMA-ES runs with for `n_weights` weights: popsize, or for 0 pycma's
-        default int(4 + 3 ln n) (the one place popsize 0 is interpreted)."""
-        if self.popsize:
-            return self.popsize
-        return int(4 + 3 * math.log(max(int(n_weights), 1)))  # pycma's own expression
+    def optimizer_settings(self) -> Settings:
+        """What this config says about CMA-ES itself (tree_es.optimizer)."""
+        return Settings(popsize=self.popsize, diagonal=self.diagonal, mirrored=self.mirrored)
 
-    def cma_options(self, n_weights: int) -> dict[str, Any]:
-        """pycma options that come from the config (the population size, always explicit)."""
-        return {"popsize": self.cma_popsize(n_weights)}
+    def cma_popsize(self, n_weights: int) -> int:
+        """The first population CMA-ES runs with for `n_weights` weights: popsize, or for 0
+        pycma's default int(4 + 3 ln n)."""
+        return self.optimizer_settings().population(n_weights)
+
+    @property
+    def shapes_training(self) -> bool:
+        """Whether training episodes differ from the environment's (fall penalty, progress end)."""
+        return bool(self.progress_steps) or not math.isnan(self.fall_penalty)
 
     # ---- (de)serialisation ------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -299,8 +384,9 @@ class TrainConfig:
         out = dataclasses.asdict(self)
         out["hidden"] = list(self.hidden)
         out["wrappers"] = list(self.wrappers)
-        if math.isnan(self.solve_threshold):
-            out["solve_threshold"] = None
+        for name in NAN_IS_NULL:
+            if math.isnan(out[name]):
+                out[name] = None
         return out
 
     @classmethod
@@ -315,8 +401,9 @@ class TrainConfig:
                 f"{where}: unknown key(s) {', '.join(map(str, unknown))}; allowed: {', '.join(sorted(names))}"
             )
         kwargs = dict(data)
-        if "solve_threshold" in kwargs and kwargs["solve_threshold"] is None:
-            kwargs["solve_threshold"] = math.nan
+        for name in NAN_IS_NULL:
+            if name in kwargs and kwargs[name] is None:
+                kwargs[name] = math.nan
         if isinstance(kwargs.get("env_kwargs"), str):
             kwargs["env_kwargs"] = parse_env_kwargs(kwargs["env_kwargs"], where)
         try:
@@ -326,9 +413,13 @@ class TrainConfig:
 
     def differs_from(self, recorded: dict[str, Any]) -> list[str]:
         """The keys in which a recorded config dict (a run.json's, a checkpoint's) differs from
-        this config's `to_dict`, sorted; keys missing on either side count as different."""
-        mine = self.to_dict()
-        return sorted(k for k in set(recorded) | set(mine) if recorded.get(k) != mine.get(k))
+        this config's `to_dict`, sorted. A key the record lacks counts as its default (a setting
+        added after the record was written, which did not exist then: its default is what
+        that run did); a key this config lacks counts as different."""
+        mine, defaults = self.to_dict(), TrainConfig().to_dict()
+        return sorted(
+            k for k in set(recorded) | set(mine) if recorded.get(k, defaults.get(k, _MISSING)) != mine.get(k, _MISSING)
+        )
 
     def fingerprint(self) -> str:
         """Stable JSON of the fields that define the run's results (used by checkpoints)."""

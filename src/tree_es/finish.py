@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
+import gymnasium
 import numpy as np
 
 from . import blas
-from .config import TrainConfig
-from .fitness import Evaluator, episode_seeds
+from .config import COURSE, WALK_SHARE, TrainConfig
+from .fitness import Evaluator, episode_seeds, shaping
 from .models import model_from_dict
 from .records import LOG_COLUMNS, csv_text, git_commit, json_text, machine, model_record, versions, write_run_folder
 from .tree import prune_unvisited
@@ -70,7 +71,9 @@ def _write_run(
     model = model_from_dict(state.incumbent["model"])
     seeds = episode_seeds(config.seed, "test", 0, config.test_episodes)
     is_tree = hasattr(model, "tree")
-    ep = tester.episodes(model.layout(), model.get_weights()[None, :], seeds, count=is_tree)
+    ep = tester.episodes(
+        model.layout(), model.get_weights()[None, :], seeds, count=is_tree, shaping=shaping(config, training=False)
+    )
     returns, lengths = ep.returns[0], ep.lengths[0]
     adapter = evaluator.adapter(config.leaf)
     visits = [int(c) for c in ep.counts[0]] if is_tree and ep.counts is not None else None
@@ -157,4 +160,35 @@ def _record(
         "restarts": state.restarts,
         "nonfinite": state.nonfinite,
         "stop_reason": state.stop_reason,
+        **walker_outcomes(ep, episode_limit(config)),
+    }
+
+
+def episode_limit(config: TrainConfig) -> int:
+    """The step at which the run's episodes are cut: nsteps, or the env's own time limit."""
+    own = gymnasium.spec(config.env).max_episode_steps or 0
+    return min(config.nsteps, own) if config.nsteps and own else (config.nsteps or own)
+
+
+def walker_outcomes(ep: Any, limit: int) -> dict[str, Any]:
+    """What a walker's test episodes did: each falls (a fall's reward), finishes (ends before
+    the step limit without a fall: the end of the course), walks (reaches the step limit
+    after at least `WALK_SHARE` of the course) or stands (the rest); and the distance walked,
+    as a share of the course. Empty for envs whose episodes are not watched."""
+    if ep.distance is None or ep.fell is None:
+        return {}
+    share = ep.distance[0] / COURSE
+    fell, lengths = ep.fell[0], ep.lengths[0]
+    timed_out = ~fell & (lengths >= limit)
+    outcomes = {
+        "fall": int(fell.sum()),
+        "finish": int((~fell & ~timed_out).sum()),
+        "walk": int((timed_out & (share >= WALK_SHARE)).sum()),
+        "stand": int((timed_out & (share < WALK_SHARE)).sum()),
+    }
+    return {
+        "test_outcomes": outcomes,
+        "test_distance_mean": float(np.mean(share)),
+        "test_distance_min": float(np.min(share)),
+        "test_distance_max": float(np.max(share)),
     }

@@ -24,11 +24,24 @@ from typing import Any
 import numpy as np
 
 from . import blas
-from .runners import Aborted, Control, EnvError, Episodes, RowSource, Runner, make_runner
+from .config import FALL_REWARD, FORWARD_VELOCITY, TrainConfig
+from .runners import Aborted, Control, EnvError, Episodes, RowSource, Runner, Shaping, make_runner
 
-__all__ = ["PURPOSES", "Aborted", "EnvError", "Episodes", "Evaluator", "episode_seeds", "fitness"]
+__all__ = ["PURPOSES", "Aborted", "EnvError", "Episodes", "Evaluator", "episode_seeds", "fitness", "shaping"]
 
 PURPOSES = {"train": 0, "validation": 1, "test": 2}
+
+
+def shaping(config: TrainConfig, training: bool) -> Shaping | None:
+    """How `config`'s episodes are watched: for a walker, its distance and falls are recorded
+    (test episodes) and, in training only, its episodes shaped by `fall_penalty` and
+    `progress_steps`; None for other envs and for unshaped training (the compiled step)."""
+    velocity = FORWARD_VELOCITY.get(config.env)
+    if velocity is None or (training and not config.shapes_training):
+        return None
+    if not training:
+        return Shaping(velocity, FALL_REWARD)
+    return Shaping(velocity, FALL_REWARD, config.fall_penalty, config.progress_steps)
 
 
 def episode_seeds(run_seed: int, purpose: str, index: int, n: int) -> np.ndarray:
@@ -75,7 +88,13 @@ def _rows(weights: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _worker_share(
-    layout: Any, weights: np.ndarray, seeds: np.ndarray, count: bool, target: int, collect: bool = False
+    layout: Any,
+    weights: np.ndarray,
+    seeds: np.ndarray,
+    count: bool,
+    target: int,
+    collect: bool = False,
+    shaping: Shaping | None = None,
 ) -> tuple[np.ndarray, Episodes]:
     """A worker's part of a call: the individuals and episode seeds come once (the rows are
     made here, so a call pickles E times fewer weights); rows are taken from the shared counter."""
@@ -83,7 +102,7 @@ def _worker_share(
     row_w, row_s = _rows(weights, seeds)
     source = RowSource(len(row_s), target, _WORKER_COUNTER, len(seeds))
     try:
-        return _WORKER_RUNNER.run_rows(layout, row_w, row_s, count, source, collect)
+        return _WORKER_RUNNER.run_rows(layout, row_w, row_s, count, source, collect, shaping)
     except Aborted:
         source.take(len(row_s))  # drain the counter, so the next call starts clean
         raise
@@ -149,27 +168,29 @@ class Evaluator:
         count: bool = False,
         collect: bool = False,
         step_limit: int = 0,
+        shaping: Shaping | None = None,
     ) -> Episodes:
         """Every individual (row of `weights`) on every seed; results shaped (P, E). `collect`
         adds per-row observation sums (`Episodes.obs_moments`); `step_limit` > 0 aborts
-        (`Aborted("budget")`) once the evaluation has taken more env steps than that."""
+        (`Aborted("budget")`) once the evaluation has taken more env steps than that;
+        `shaping` watches walker episodes (distance, falls) and in training may change them."""
         weights = np.atleast_2d(weights)
         P, E = weights.shape[0], len(seeds)
         K = P * E
         row_w, row_s = _rows(weights, seeds)
         self.control.begin(step_limit)
         if self.pool is None or K < 2:
-            return _within(self.runner.run(layout, row_w, row_s, count, collect), step_limit).reshape(P, E)
+            return _within(self.runner.run(layout, row_w, row_s, count, collect, shaping), step_limit).reshape(P, E)
         with self.counter.get_lock():
             self.counter.value = 0
         target = math.ceil((1 - RESERVE) * K / self.workers)
         futures = [
-            self.pool.submit(_worker_share, layout, weights, seeds, count, target, collect)
+            self.pool.submit(_worker_share, layout, weights, seeds, count, target, collect, shaping)
             for _ in range(self.workers - 1)
         ]
         source = RowSource(K, target, self.counter, E)
         try:
-            mine = self.runner.run_rows(layout, row_w, row_s, count, source, collect)
+            mine = self.runner.run_rows(layout, row_w, row_s, count, source, collect, shaping)
         except BaseException:
             source.take(K)  # nobody starts another row of this call
             wait(futures)  # the workers stop before the next call resets the counter
@@ -217,6 +238,12 @@ def _merge(parts: list[tuple[np.ndarray, Episodes]], K: int) -> Episodes:
             if merged.obs_sum is None or merged.obs_sq is None:
                 merged.obs_sum, merged.obs_sq = np.zeros((K, ep.obs_sum.shape[1])), np.zeros((K, ep.obs_sum.shape[1]))
             merged.obs_sum[rows], merged.obs_sq[rows] = ep.obs_sum[rows], ep.obs_sq[rows]
+        for name in ("distance", "fell"):
+            part = getattr(ep, name)
+            if part is not None:
+                if getattr(merged, name) is None:
+                    setattr(merged, name, np.zeros(K, dtype=part.dtype))
+                getattr(merged, name)[rows] = part[rows]
         seen[rows] = True
     if not seen.all():  # cannot happen: the workers drain the counter before returning
         raise RuntimeError(f"rows {np.flatnonzero(~seen).tolist()[:10]} were not evaluated")

@@ -42,6 +42,7 @@ LOG_COLUMNS = [
     "val_score",
     "incumbent_val",
     "sigma",
+    "popsize",
     "n_nodes",
     "depth",
     "n_weights",

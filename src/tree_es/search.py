@@ -20,10 +20,8 @@ and gives the same files.
 
 from __future__ import annotations
 
-import copy
 import importlib.util
 import math
-import os
 import signal
 import sys
 import time
@@ -31,21 +29,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cma
 import numpy as np
 
 from . import checkpoint
 from .checkpoint import CheckpointMismatch, save_checkpoint
 from .config import TrainConfig
 from .finish import finish, scaling_of
-from .fitness import Aborted, Evaluator, episode_seeds, fitness
+from .fitness import Aborted, Evaluator, episode_seeds, fitness, shaping
 from .models import build_model
 from .normalize import RunningStats, fold
+from .optimizer import CMA, Restarts
 from .policy import env_spec_info, solve_threshold
 from .progress import RunProgress, progress_period
-from .records import (
-    remove_stale_parts,
-)
+from .records import remove_stale_parts
 from .validate import RunLock, check_run_paths
 
 #: stand-in fitness CMA-ES is told for individuals hit by non-finite rewards/observations
@@ -56,33 +52,17 @@ class Interrupted(RuntimeError):
     """Training stopped on SIGTERM/SIGINT after writing a checkpoint."""
 
 
-class _Randn:
-    """pycma's `randn` option backed by our own seeded Generator (no global random state)."""
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        self.rng = rng
-
-    def __call__(self, *shape: int) -> np.ndarray:
-        return self.rng.standard_normal(shape)
-
-
 def _stream(config: TrainConfig, name: str, index: int = 0) -> np.random.Generator:
     """An independent generator for one purpose of the run, derived from the run seed."""
-    code = {"init": 1, "growth": 2, "cma": 3}[name]
+    code = {"init": 1, "growth": 2, "cma": 3, "restart": 4}[name]
     return np.random.default_rng(np.random.SeedSequence([config.seed, code, index]))
 
 
-def _new_es(config: TrainConfig, x0: np.ndarray, sigma: float, restart: int) -> cma.CMAEvolutionStrategy:
-    opts: dict[str, Any] = {
-        "randn": _Randn(_stream(config, "cma", restart)),
-        "seed": math.nan,
-        "verbose": -9,
-        "verb_log": 0,
-        "verb_disp": 0,
-        "verb_filenameprefix": os.devnull,
-        **config.cma_options(len(x0)),
-    }
-    return cma.CMAEvolutionStrategy(np.asarray(x0, dtype=float), sigma, opts)
+def _cma(
+    config: TrainConfig, x0: np.ndarray, sigma: float, start: int, popsize: int, covariance: np.ndarray | None = None
+) -> CMA:
+    """CMA-ES's start number `start` of the run (its sampler's own stream)."""
+    return CMA(x0, sigma, popsize, _stream(config, "cma", start), config.optimizer_settings(), covariance)
 
 
 @dataclass
@@ -90,10 +70,13 @@ class State:
     """Everything the loop needs to continue; pickled into checkpoints."""
 
     generation: int
-    es: cma.CMAEvolutionStrategy
+    opt: CMA
     model: Any
     growth_rng: np.random.Generator
+    schedule: Restarts
+    restart_rng: np.random.Generator
     restarts: int = 0
+    inc_stall: int = 0  # generations since the incumbent improved or CMA-ES (re)started
     growths: int = 0
     incumbent: dict | None = None  # {"model": dict, "val": float, "generation": int}
     current_best: tuple | None = None  # (weights, val) of the current shape
@@ -183,9 +166,19 @@ def _initial_state(config: TrainConfig, evaluator: Evaluator) -> State:
         hidden=config.hidden,
         init_scale=config.init_scale,
     )
-    es = _new_es(config, model.get_weights(), config.sigma0, 0)
+    schedule = Restarts(config.restarts)
+    x0 = model.get_weights()
+    opt = _cma(config, x0, config.sigma0, 0, schedule.population(config.optimizer_settings(), len(x0)))
     stats = RunningStats(adapter.n_inputs) if config.obs_scaling == "running" else None
-    return State(generation=0, es=es, model=model, growth_rng=_stream(config, "growth"), obs_stats=stats)
+    return State(
+        generation=0,
+        opt=opt,
+        model=model,
+        growth_rng=_stream(config, "growth"),
+        schedule=schedule,
+        restart_rng=_stream(config, "restart"),
+        obs_stats=stats,
+    )
 
 
 def _raw(state: State, weights: np.ndarray) -> np.ndarray:
@@ -211,20 +204,19 @@ def _validate(config: TrainConfig, evaluator: Evaluator, state: State, candidate
         snapshot = state.model.copy()
         snapshot.set_weights(raw[i])  # raw units: the saved model needs no normalizer
         state.incumbent = {"model": snapshot.to_dict(), "val": val, "val_se": se, "generation": state.generation}
+        state.inc_stall = 0
     return val
 
 
-def _warm_covariance(es: cma.CMAEvolutionStrategy, source: np.ndarray, group: np.ndarray) -> np.ndarray | None:
+def _warm_covariance(cov: np.ndarray | None, source: np.ndarray, group: np.ndarray) -> np.ndarray | None:
     """The old search distribution (sigma^2 C) carried over to the grown coordinates.
 
     Kept coordinates keep their covariance block; each copied node gets a copy of its
     source's block, uncorrelated with the rest (a block-diagonal of principal submatrices
     of a positive definite matrix is positive definite). Fresh weights get the mean variance.
     """
-    C = getattr(es.sm, "C", None)
-    if not isinstance(C, np.ndarray) or C.ndim != 2:
+    if cov is None:
         return None
-    cov = es.sigma**2 * C
     n = len(source)
     out = np.zeros((n, n))
     fresh_var = float(np.mean(np.diag(cov)))
@@ -239,8 +231,9 @@ def _warm_covariance(es: cma.CMAEvolutionStrategy, source: np.ndarray, group: np
 
 
 def _grow_or_restart(config: TrainConfig, evaluator: Evaluator, state: State) -> bool:
-    """Grow the tree from its shape's best weights and restart CMA-ES, or just restart; True if it grew."""
-    weights = state.current_best[0] if state.current_best is not None else np.asarray(state.es.mean)
+    """Grow the tree from its shape's best weights and restart CMA-ES, or just restart (with
+    the population and step size of the restart schedule); True if it grew."""
+    weights = state.current_best[0] if state.current_best is not None else state.opt.mean
     grew = False
     warm_cov = None
     if config.grows and state.model.can_grow(config.max_nodes):
@@ -256,24 +249,32 @@ def _grow_or_restart(config: TrainConfig, evaluator: Evaluator, state: State) ->
             leaf_index = max(leaves, key=lambda i: (counts[i], -i))
         source, group = state.model.grow(state.growth_rng, leaf_index=leaf_index, init_scale=config.init_scale)
         if config.growth_restart == "warm":
-            warm_cov = _warm_covariance(state.es, source, group)
+            warm_cov = _warm_covariance(state.opt.distribution(), source, group)
         weights = state.model.get_weights()
         if state.current_best is not None:  # growth keeps the function, hence the score
             state.current_best = (weights.copy(), state.current_best[1])
         state.growths += 1
         grew = True
     state.restarts += 1
-    if warm_cov is not None:
-        # sigma^2 C with sigma = 1 is the old distribution; pycma then adapts both as usual
-        sigma = float(np.sqrt(np.mean(np.diag(warm_cov))))
-        state.es = _new_es(config, weights, sigma, state.restarts)
-        state.es.sm.C = warm_cov / sigma**2
-        state.es.sm._decompose_C()  # refresh pycma's eigendecomposition (B, D) of C
+    settings = config.optimizer_settings()
+    if grew:
+        popsize = state.schedule.population(settings, len(weights))
+        if warm_cov is not None:
+            # sigma^2 C with sigma = 1 is the old distribution; CMA-ES then adapts both as usual
+            sigma = float(np.sqrt(np.mean(np.diag(warm_cov))))
+            state.opt = _cma(config, weights, sigma, state.restarts, popsize, warm_cov / sigma**2)
+        else:
+            if config.growth_restart == "sigma":
+                sigma = state.opt.sigma
+            else:
+                sigma = config.growth_sigma if config.growth_sigma > 0 else config.sigma0
+            state.opt = _cma(config, weights, sigma, state.restarts, popsize)
     else:
-        sigma = config.growth_sigma if (grew and config.growth_sigma > 0) else config.sigma0
-        state.es = _new_es(config, weights, sigma, state.restarts)
+        popsize, sigma = state.schedule.next(settings, len(weights), config.sigma0, state.restart_rng)
+        state.opt = _cma(config, weights, sigma, state.restarts, popsize)
     state.ref_score = -math.inf
     state.stall = 0
+    state.inc_stall = 0
     return grew
 
 
@@ -317,7 +318,7 @@ def _check_solved(state: State, threshold: float, t0: float) -> None:
 def _out_of_budget(config: TrainConfig, evaluator: Evaluator, state: State, threshold: float, t0: float) -> None:
     """The generation that would pass the budget was dropped: spend the budget, validate the mean."""
     state.env_steps = config.max_env_steps
-    _validate(config, evaluator, state, np.asarray(state.es.mean)[None, :])
+    _validate(config, evaluator, state, state.opt.mean[None, :])
     _check_solved(state, threshold, t0)
     _budget_left(config, state)  # records the stop reason
 
@@ -334,18 +335,23 @@ def _scored_generation(
     `max_env_steps` is dropped (the budget counts as spent, and CMA-ES's mean is validated
     once more), so no run trains on more than its budget.
     """
-    es_before = copy.deepcopy(state.es)  # ask() draws from the sampler: keep the state to roll back to
+    opt_before = state.opt.copy()  # ask() draws from the sampler: keep the state to roll back to
     state.generation += 1
-    X = np.asarray(state.es.ask())
+    X = state.opt.ask()
     limit = config.max_env_steps - state.env_steps if config.max_env_steps else 0
     seeds = episode_seeds(config.seed, "train", state.generation, config.episodes)
     try:
         ep = evaluator.episodes(
-            state.model.layout(), _raw(state, X), seeds, collect=state.obs_stats is not None, step_limit=limit
+            state.model.layout(),
+            _raw(state, X),
+            seeds,
+            collect=state.obs_stats is not None,
+            step_limit=limit,
+            shaping=shaping(config, training=True),
         )
     except Aborted as stop:  # the evaluator counts the steps exactly (fitness.Evaluator.episodes)
         state.generation -= 1
-        state.es = es_before
+        state.opt = opt_before
         if stop.reason == "signal":
             raise
         _out_of_budget(config, evaluator, state, threshold, t0)
@@ -353,7 +359,8 @@ def _scored_generation(
     scores, broken = fitness(ep)
     finite = scores[np.isfinite(scores)]
     worst = (finite.min() - 1.0) if finite.size else WORST
-    state.es.tell(list(X), list(-np.where(broken, worst, scores)))
+    state.opt.tell(X, -np.where(broken, worst, scores))
+    state.schedule.spend(X.shape[0])
     state.env_steps += int(ep.lengths.sum())
     state.evaluations += X.shape[0]
     state.nonfinite += int(ep.nonfinite.sum())
@@ -377,18 +384,21 @@ def _generation(config: TrainConfig, evaluator: Evaluator, state: State, thresho
         state.ref_score, state.stall = gen_best, 0
     else:
         state.stall += 1
-    stops = state.es.stop()  # pycma's termination reasons, e.g. {"tolfun": 1e-11}
+    stops = state.opt.stop()  # pycma's termination reasons, e.g. {"tolfun": 1e-11}
+    state.inc_stall += 1
     out_of_budget = not _budget_left(config, state)
     val = math.nan
     due = gen == 1 or gen % config.validate_every == 0 or bool(stops) or out_of_budget
     if due or (can_grow and state.stall >= config.patience):
-        val = _validate(config, evaluator, state, np.stack([X[best_i], np.asarray(state.es.mean)]))
+        val = _validate(config, evaluator, state, np.stack([X[best_i], state.opt.mean]))
         if config.stagnation == "validation" and val > state.ref_score + config.min_delta:
             state.ref_score, state.stall = val, 0
         _check_solved(state, threshold, t0)
     # stagnation only matters to a model that can still grow; the others keep their
     # CMA-ES state (restarting would throw away its covariance) until pycma itself stops
     stagnated = can_grow and state.stall >= config.patience
+    # a model that cannot grow restarts when its incumbent has stalled (restart_patience)
+    stalled = not can_grow and bool(config.restart_patience) and state.inc_stall >= config.restart_patience
     row = {
         "generation": gen,
         "evaluations": state.evaluations,
@@ -400,7 +410,8 @@ def _generation(config: TrainConfig, evaluator: Evaluator, state: State, thresho
         "best_so_far": state.best_so_far,
         "val_score": val,
         "incumbent_val": state.incumbent["val"] if state.incumbent else math.nan,
-        "sigma": float(state.es.sigma),
+        "sigma": state.opt.sigma,
+        "popsize": X.shape[0],
         "n_nodes": state.model.n_nodes,
         "depth": state.model.depth,
         "n_weights": state.model.n_weights,
@@ -409,7 +420,7 @@ def _generation(config: TrainConfig, evaluator: Evaluator, state: State, thresho
         "nonfinite": int(ep.nonfinite.sum()),
         "cma_stop": " ".join(sorted(stops)),
     }
-    if (stagnated or stops) and _budget_left(config, state):
+    if (stagnated or stalled or stops) and _budget_left(config, state):
         row["grew"] = _grow_or_restart(config, evaluator, state)
         row["restarted"] = True  # growing restarts CMA-ES too
     moments = ep.obs_moments()

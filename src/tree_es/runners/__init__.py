@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 
 from .base import Runner
-from .lockstep import Aborted, Control, EnvError, Episodes, Lockstep, RowSource
+from .lockstep import Aborted, Control, EnvError, Episodes, Lockstep, RowSource, Shaping
 
 RUNNERS: dict[str, str] = {
     "gymnasium": "tree_es.runners.gym:GymRunner",
@@ -49,6 +49,7 @@ __all__ = [
     "Lockstep",
     "RowSource",
     "Runner",
+    "Shaping",
     "make_runner",
     "runner_class",
 ]

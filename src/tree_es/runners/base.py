@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..policy import Adapter
-from .lockstep import Control, Episodes, RowSource
+from .lockstep import Control, Episodes, RowSource, Shaping
 
 
 class Runner:
@@ -40,10 +40,16 @@ class Runner:
         return self._adapters[leaf]
 
     def run(
-        self, layout: Any, weights: np.ndarray, seeds: np.ndarray, count: bool = False, collect: bool = False
+        self,
+        layout: Any,
+        weights: np.ndarray,
+        seeds: np.ndarray,
+        count: bool = False,
+        collect: bool = False,
+        shaping: Shaping | None = None,
     ) -> Episodes:
         """Run one episode per row: row k uses weights[k] and seed seeds[k]."""
-        return self.run_rows(layout, weights, seeds, count, RowSource(len(seeds)), collect)[1]
+        return self.run_rows(layout, weights, seeds, count, RowSource(len(seeds)), collect, shaping)[1]
 
     def run_rows(
         self,
@@ -53,10 +59,11 @@ class Runner:
         count: bool,
         source: RowSource,
         collect: bool = False,
+        shaping: Shaping | None = None,
     ) -> tuple[np.ndarray, Episodes]:
         """Run the rows `source` hands out; returns the rows run and the results of all rows
         (rows not run here are left at zero). `count` records node visits, `collect` sums
-        each row's observations."""
+        each row's observations, `shaping` watches (and in training changes) walker episodes."""
         raise NotImplementedError
 
     def close(self) -> None:

@@ -40,7 +40,7 @@ from ..compiled import kernel
 from ..config import ConfigError
 from ..policy import make_env
 from .base import Runner
-from .lockstep import Aborted, Episodes, Lockstep, RowSource, keep_rows
+from .lockstep import Aborted, Episodes, Lockstep, RowSource, Shaping, keep_rows
 
 #: (gymnasium id, env_kwargs) -> envpool id, for the tasks whose twins we checked (spaces,
 #: time limits); env_kwargs are given as sorted (key, value) tuples
@@ -138,6 +138,7 @@ class EnvpoolRunner(Runner):
         count: bool,
         source: RowSource,
         collect: bool = False,
+        shaping: Shaping | None = None,
     ) -> tuple[np.ndarray, Episodes]:
         """Run the rows `source` hands out, a batch of `source.target` rows at a time (envpool's
         episode for each row's seed); returns the rows run and the results of all rows."""
@@ -154,6 +155,7 @@ class EnvpoolRunner(Runner):
             arrays=True,
             collect=collect,
             control=self.control,
+            shaping=shaping,
         )
         while (rows := source.take(source.target)).size:
             self._run_batch(loop, rows, np.asarray(seeds)[rows])

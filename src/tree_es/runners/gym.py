@@ -8,7 +8,7 @@ import numpy as np
 
 from ..policy import make_env
 from .base import Runner
-from .lockstep import EnvError, Episodes, Lockstep, RowSource
+from .lockstep import EnvError, Episodes, Lockstep, RowSource, Shaping
 
 
 class GymRunner(Runner):
@@ -54,6 +54,7 @@ class GymRunner(Runner):
         count: bool,
         source: RowSource,
         collect: bool = False,
+        shaping: Shaping | None = None,
     ) -> tuple[np.ndarray, Episodes]:
         """Run the rows `source` hands out, keeping about `source.target` of them live; returns
         the rows run and the results (of all rows; rows not run here are left at zero).
@@ -61,7 +62,15 @@ class GymRunner(Runner):
         weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
         adapter = self.adapter(getattr(layout, "leaf", "linear"))
         loop = Lockstep(
-            layout, weights, adapter, self.act_space.dtype, count, self.nsteps, collect=collect, control=self.control
+            layout,
+            weights,
+            adapter,
+            self.act_space.dtype,
+            count,
+            self.nsteps,
+            collect=collect,
+            control=self.control,
+            shaping=shaping,
         )
         envs: list[Any] = []  # of the live rows, in live order
         steps: list[Any] = []

@@ -95,6 +95,8 @@ class Episodes:
     counts: np.ndarray | None = None  # node activation counts per row (trees only)
     obs_sum: np.ndarray | None = None  # (rows, obs dim) sums of the observations acted on
     obs_sq: np.ndarray | None = None  # (rows, obs dim) sums of their squares
+    distance: np.ndarray | None = None  # forward distance walked per row (`Shaping`), obs units
+    fell: np.ndarray | None = None  # bool per row: the episode ended in a fall (`Shaping`)
 
     def reshape(self, P: int, E: int) -> Episodes:
         """View as (P, E); counts are summed over each individual's episodes (observation
@@ -107,6 +109,8 @@ class Episodes:
             counts,
             self.obs_sum,
             self.obs_sq,
+            None if self.distance is None else self.distance.reshape(P, E),
+            None if self.fell is None else self.fell.reshape(P, E),
         )
 
     def obs_moments(self) -> tuple[float, np.ndarray, np.ndarray] | None:
@@ -117,6 +121,25 @@ class Episodes:
         ok = ~self.nonfinite.reshape(-1)
         count = float(self.lengths.reshape(-1)[ok].sum())
         return count, self.obs_sum[ok].sum(axis=0), self.obs_sq[ok].sum(axis=0)
+
+
+@dataclass(frozen=True)
+class Shaping:
+    """How a lockstep run watches, and for training may change, a walker's episodes.
+
+    `velocity` is the observation index of the hull's horizontal velocity: its sum over an
+    episode's steps is the distance walked (recorded per row in `Episodes.distance`), and a
+    step whose reward is `fall_reward` ends the episode in a fall (`Episodes.fell`). For
+    training only: a fall's reward becomes `fall_penalty` (nan: unchanged), and an episode
+    ends once its distance has not passed its furthest point by `margin` for
+    `progress_steps` steps (0: never). A lockstep with a shaping steps in Python.
+    """
+
+    velocity: int
+    fall_reward: float
+    fall_penalty: float = math.nan
+    progress_steps: int = 0
+    margin: float = 0.5
 
 
 class RowSource:
@@ -183,8 +206,15 @@ class Lockstep:
         arrays: bool = False,
         collect: bool = False,
         control: Control | None = None,
+        shaping: Shaping | None = None,
     ) -> None:
         K = weights.shape[0]
+        self.shaping = shaping
+        self.distance = np.zeros(K) if shaping is not None else None
+        self.fell = np.zeros(K, dtype=bool) if shaping is not None else None
+        self._dist = np.zeros(0)  # the live rows' distance walked, furthest point, steps since
+        self._far = np.zeros(0)
+        self._since = np.zeros(0, dtype=np.int64)
         self.control = control
         self.layout, self.weights = layout, weights
         self.limit = nsteps if nsteps > 0 else 0
@@ -214,7 +244,13 @@ class Lockstep:
         self.listed = self.mode == ARGMAX and not arrays  # gymnasium's discrete envs take Python ints
         # `fast_step`: the kernel maps the outputs and the observations are the inputs
         leaf = getattr(layout, "leaf", "")
-        self.fast = kernel is not None and self.mode != RAW and leaf != "perceptron" and self.inputs is _identity
+        self.fast = (
+            kernel is not None
+            and self.mode != RAW
+            and leaf != "perceptron"
+            and self.inputs is _identity
+            and shaping is None
+        )
         self._fast: tuple | None = None  # `_fast_args`, until rows end or join
         self._results = (self.returns, self.lengths, self.counts, self.obs_sum, self.obs_sq)
         self._ctl = None if control is None else (control._stop, control._steps, control._limit)
@@ -225,6 +261,10 @@ class Lockstep:
         self.live = np.concatenate([self.live, rows])
         self.ret = np.concatenate([self.ret, np.zeros(rows.size)])
         self.start = np.concatenate([self.start, np.full(rows.size, self.t, dtype=np.int64)])
+        if self.shaping is not None:
+            self._dist = np.concatenate([self._dist, np.zeros(rows.size)])
+            self._far = np.concatenate([self._far, np.zeros(rows.size)])
+            self._since = np.concatenate([self._since, np.zeros(rows.size, dtype=np.int64)])
         if self._live_counts is not None:
             assert self.counts is not None  # both exist when visits are counted
             self._live_counts = np.concatenate(
@@ -244,6 +284,7 @@ class Lockstep:
         new = copy.copy(self)
         new.t = 0
         new.live, new.ret, new.start = self.live[:0], self.ret[:0], self.start[:0]
+        new._dist, new._far, new._since = self._dist[:0], self._far[:0], self._since[:0]
         if self._live_counts is not None:
             new._live_counts = self._live_counts[:0]
         new._live_sum, new._live_sq = self._live_sum[:0], self._live_sq[:0]
@@ -337,6 +378,8 @@ class Lockstep:
         if self.control is not None:
             self.control.tick(self.live.size)
         ret = self.ret
+        if self.shaping is not None:
+            rewards, ended = self._shape(obs, rewards, ended)
         if not _book(ret, rewards, obs):
             broken = ~(np.isfinite(obs).all(axis=1) & np.isfinite(ret))
             self.bad[self.live[broken]] = True
@@ -352,6 +395,10 @@ class Lockstep:
         self.returns[done] = ret[gone]
         self.lengths[done] = self.t - self.start[gone]
         live: list[np.ndarray] = [self.live, ret, self.start]
+        if self.shaping is not None:
+            assert self.distance is not None
+            self.distance[done] = self._dist[gone]
+            live += [self._dist, self._far, self._since]
         if self.counts is not None:
             assert self._live_counts is not None
             self.counts[done] = self._live_counts[gone]
@@ -363,8 +410,10 @@ class Lockstep:
             live += [self._live_sum, self._live_sq]
         kept = keep_rows(keep, tuple(live))
         self.live, self.ret, self.start = kept[:3]
+        if self.shaping is not None:
+            self._dist, self._far, self._since = kept[3:6]
         if self.counts is not None:
-            self._live_counts = kept[3]
+            self._live_counts = kept[6 if self.shaping is not None else 3]
         if self.obs_sum is not None:
             self._live_sum, self._live_sq = kept[-2:]
         # a compiled tree keeps its gathered weights; other models are rebuilt for the live rows
@@ -372,13 +421,36 @@ class Lockstep:
         self._fast = None
         return keep
 
+    def _shape(self, obs: np.ndarray, rewards: Any, ended: Any) -> tuple[np.ndarray, Any]:
+        """The step's rewards and ended rows under `shaping`: falls recorded (and re-priced),
+        distances added, rows that stopped making progress ended."""
+        sh = self.shaping
+        assert sh is not None and self.fell is not None
+        rewards = np.array(rewards, dtype=np.float64)
+        pos = np.asarray(ended, dtype=np.intp)
+        fall = pos[rewards[pos] == sh.fall_reward]
+        self.fell[self.live[fall]] = True
+        if not math.isnan(sh.fall_penalty):
+            rewards[fall] = sh.fall_penalty
+        self._dist += obs[:, sh.velocity]
+        moved = self._dist > self._far + sh.margin
+        self._far = np.where(moved, self._dist, self._far)
+        self._since = np.where(moved, 0, self._since + 1)
+        if sh.progress_steps:
+            stuck = np.flatnonzero(self._since >= sh.progress_steps)
+            if stuck.size:
+                ended = np.union1d(pos, stuck)
+        return rewards, ended
+
     def taken(self) -> np.ndarray:
         """Every row this run started, in order."""
         return np.concatenate(self._taken) if self._taken else np.zeros(0, dtype=np.intp)
 
     def episodes(self) -> Episodes:
         """The results of every row (zeros for rows not run here)."""
-        return Episodes(self.returns, self.lengths, self.bad, self.counts, self.obs_sum, self.obs_sq)
+        return Episodes(
+            self.returns, self.lengths, self.bad, self.counts, self.obs_sum, self.obs_sq, self.distance, self.fell
+        )
 
 
 def _identity(obs: np.ndarray) -> np.ndarray:
