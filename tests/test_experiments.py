@@ -130,11 +130,13 @@ def test_stale_runs_names_each_run_whose_recorded_config_is_not_its_rows(tmp_pat
         f"{runs_dir}/a/seed102/run.json: no config recorded (not a run.json of tree-es); {where}",
     ]
     fields = row.run_config(100).to_dict()
-    del fields["wrappers"]  # a run.json from before a field existed does not have its setting
+    del fields["wrappers"]  # a run.json from before a setting existed: it ran the setting's default
+    (runs_dir / "a/seed100/run.json").write_text(json.dumps({"config": fields}))
+    assert not stale_runs([row], runs_dir)[0].startswith(f"{runs_dir}/a/seed100/")
+    del fields["popsize"]  # the row's popsize 8 is not the default a missing key stands for
     (runs_dir / "a/seed100/run.json").write_text(json.dumps({"config": fields}))
     assert (
-        stale_runs([row], runs_dir)[0]
-        == f"{runs_dir}/a/seed100/run.json: trained with wrappers None (row: []); {where}"
+        stale_runs([row], runs_dir)[0] == f"{runs_dir}/a/seed100/run.json: trained with popsize None (row: 8); {where}"
     )
 
 

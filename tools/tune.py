@@ -21,7 +21,18 @@ from tree_es.records import json_text
 
 
 def _train(cfg_file: Path, out: Path, log: Path) -> int:
-    cmd = [sys.executable, "-m", "tree_es.cli", "train", "--config", str(cfg_file), "--out", str(out), "--progress", "60"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tree_es.cli",
+        "train",
+        "--config",
+        str(cfg_file),
+        "--out",
+        str(out),
+        "--progress",
+        "60",
+    ]
     with log.open("a") as f:
         return subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
 

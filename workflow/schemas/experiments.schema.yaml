@@ -153,13 +153,46 @@ properties:
     exclusiveMinimum: 0
     description: Initial CMA-ES step size.
     default: 0.5
+  restarts:
+    type: string
+    enum:
+    - none
+    - ipop
+    - bipop
+    description: 'Population of CMA-ES restarts that are not growths (on pycma''s stop conditions or a
+      stalled incumbent): none (the same), ipop (doubled at each restart) or bipop (alternating doubled
+      populations with small ones at smaller step sizes).'
+    default: none
+  restart_patience:
+    anyOf:
+    - const: 0
+    - type: integer
+      minimum: 1
+    description: Restart CMA-ES when the incumbent's validation score has not improved for this many generations
+      and the model cannot grow (0 = only on pycma's own stop conditions).
+    default: 0
+  diagonal:
+    anyOf:
+    - const: 0
+    - const: -1
+    - type: integer
+      minimum: 2
+    description: 'Separable CMA-ES (a diagonal covariance, pycma''s CMA_diagonal): 0 = full covariance,
+      -1 = separable in every generation, N >= 2 = separable for the first N generations of each start.'
+    default: 0
+  mirrored:
+    type: boolean
+    description: 'Mirrored sampling: half of each population is the other half reflected through the mean.'
+    default: false
   growth_restart:
     type: string
     enum:
     - cold
     - warm
-    description: 'How CMA-ES restarts after a growth: cold (fresh covariance and sigma0, as in the thesis)
-      or warm (keep step size and covariance of the old weights; copied nodes inherit their source''s).'
+    - sigma
+    description: 'How CMA-ES restarts after a growth: cold (fresh covariance and sigma0, as in the thesis),
+      warm (keep step size and covariance of the old weights; copied nodes inherit their source''s) or
+      sigma (keep the step size, fresh covariance).'
     x-models:
     - tree
     default: cold
@@ -234,6 +267,24 @@ properties:
       1]; running: standardize by the running mean and standard deviation of the training observations
       (ARS), folded into the saved weights (docs/decisions.md).'
     default: none
+  fall_penalty:
+    anyOf:
+    - type: 'null'
+    - type: number
+      minimum: -1000
+      maximum: 1000
+    description: 'Training episodes only: the reward of a fall (BipedalWalker''s -100) is replaced by
+      this (nan = the environment''s own); validation and test episodes are never changed. In the table:
+      a number; empty = the environment''s own.'
+    default: null
+  progress_steps:
+    anyOf:
+    - const: 0
+    - type: integer
+      minimum: 1
+    description: 'Training episodes only: end an episode when the hull has not moved forward past its
+      furthest point for this many steps (0 = never; BipedalWalker only).'
+    default: 0
   backend:
     type: string
     enum:
