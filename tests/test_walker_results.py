@@ -43,12 +43,12 @@ def test_a_shipped_walker_tree_gets_its_recorded_test_mean() -> None:
 
 
 def test_the_readme_table_of_shipped_walker_runs_is_what_they_hold(monkeypatch: pytest.MonkeyPatch) -> None:
-    """README's walker table is tools/walker_table.py's output for the shipped runs, row for row."""
+    """docs/walker.md's table is tools/walker_table.py's output for the shipped runs, row for row."""
     monkeypatch.chdir(ROOT)
     monkeypatch.syspath_prepend(str(ROOT / "tools"))
     import walker_table
 
     want = walker_table.rows(["config/walker.tsv", "config/growth_walker.tsv"])
-    readme = (ROOT / "README.md").read_text().splitlines()
+    readme = (ROOT / "docs" / "walker.md").read_text().splitlines()
     start = readme.index(want[0])
     assert readme[start : start + len(want)] == want

@@ -1,4 +1,4 @@
-"""Print the README's table of shipped runs (one row per experiment) from their run.json files.
+"""Print docs/walker.md's table of shipped runs (one row per experiment) from their run.json files.
 
     python tools/walker_table.py config/walker.tsv config/growth_walker.tsv
 

@@ -148,6 +148,16 @@ def build_parser() -> argparse.ArgumentParser:
         "paths", type=Path, nargs="*", default=[Path("results")], help="folders to search (default: results)"
     )
 
+    r = sub.add_parser(
+        "retrain",
+        help="retrain a finished run from its run.json and compare the files",
+        description="Train the config a run folder recorded into --out and report whether tree.json, "
+        "eval.csv and log.csv (wall-clock columns aside) are the same; exit 1 if not.",
+    )
+    r.add_argument("run", type=Path, help="a finished run folder")
+    r.add_argument("--out", type=Path, required=True, help="run folder to write")
+    r.add_argument("--quiet", action="store_true", help="no progress line or bar")
+
     c = sub.add_parser(
         "compare",
         help="results table, learning curves and test scores of run folders",
@@ -329,6 +339,18 @@ def one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text.strip())
 
 
+def _retrain(args: argparse.Namespace) -> int:
+    from .retrain import retrain
+
+    record, differ = retrain(args.run, args.out, progress=False if args.quiet else 10.0)
+    cpu, core = record["machine"].get("cpu"), record["blas"].get("core")
+    if differ:
+        print(f"{args.out}: differs from {args.run} in {', '.join(differ)} (retrained on {cpu}, BLAS {core})")
+        return 1
+    print(f"{args.out}: the same tree.json, eval.csv and log.csv as {args.run} (retrained on {cpu}, BLAS {core})")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `tree-es` command."""
     from .fitness import EnvError
@@ -338,9 +360,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"train": _train, "evaluate": _evaluate, "show": _show, "status": _status, "compare": _compare}[
-            args.command
-        ](args)
+        commands = {
+            "train": _train,
+            "retrain": _retrain,
+            "evaluate": _evaluate,
+            "show": _show,
+            "status": _status,
+            "compare": _compare,
+        }
+        return commands[args.command](args)
     except (ConfigError, TreeFormatError) as err:
         print(f"tree-es {args.command}: error: {one_line(str(err))}", file=sys.stderr)
         return EXIT_USAGE
