@@ -257,3 +257,25 @@ def test_from_dict_names_what_is_wrong(tree3: Tree, change: Callable[[dict], obj
     with pytest.raises(TreeFormatError) as err:
         Tree.from_dict(change(tree3.to_dict()))  # type: ignore[arg-type]
     assert str(err.value) == message
+
+
+@settings(max_examples=60, deadline=None)
+@given(trees, st.integers(1, 6))
+def test_growth_maps_old_weights_to_new_and_keeps_the_one_index(case: tuple[Tree, int], steps: int) -> None:
+    tree, seed = case
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        old = tree.get_weights()
+        root_was_leaf = tree.root.is_leaf
+        _, source, group = tree.grow(rng)
+        new = tree.get_weights()
+        assert source.shape == group.shape == new.shape
+        known = source >= 0
+        np.testing.assert_array_equal(new[known], old[source[known]])  # kept and copied weights
+        assert set(np.unique(group[~known]).tolist()) <= {1} and (~known).any() == root_was_leaf
+        assert sorted(np.unique(source[group == 0]).tolist()) == list(range(len(old)))  # each old weight kept once
+        assert [n.index for n in tree.nodes()] == list(range(tree.n_nodes))
+        offsets = tree.offsets()
+        for n in tree.nodes():
+            np.testing.assert_array_equal(new[offsets[n.index] : offsets[n.index] + n.fn.n_weights], n.fn.weights)
+            assert tree.node(n.index) is n

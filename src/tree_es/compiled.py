@@ -58,14 +58,10 @@ class TreeLayout:
     def of(cls, tree: Tree) -> TreeLayout:
         """The layout of `tree`."""
         nodes = list(tree.nodes())
-        index = {id(n): i for i, n in enumerate(nodes)}
-        left, right, offsets, off = [], [], [], 0
-        for n in nodes:
-            left.append(-1 if n.is_leaf else index[id(n.left)])
-            right.append(-1 if n.is_leaf else index[id(n.right)])
-            offsets.append(off)
-            off += n.fn.n_weights
-        return cls(tree.n_inputs, tree.n_outputs, tree.leaf, tuple(left), tuple(right), tuple(offsets), off, tree.depth)
+        left = tuple(-1 if n.is_leaf else n.left.index for n in nodes)  # type: ignore[union-attr]
+        right = tuple(-1 if n.is_leaf else n.right.index for n in nodes)  # type: ignore[union-attr]
+        offsets = tuple(tree.offsets())
+        return cls(tree.n_inputs, tree.n_outputs, tree.leaf, left, right, offsets, tree.n_weights, tree.depth)
 
     @property
     def n_nodes(self) -> int:

@@ -80,11 +80,10 @@ def export_text(
     digits: int = 3,
 ) -> str:
     """The tree as indented text, one split or leaf per line (optionally with visit counts)."""
-    index = {id(n): i for i, n in enumerate(tree.nodes())}
     lines: list[str] = []
 
     def stat(node: Node) -> str:
-        return f"  [visits {visits[index[id(node)]]}]" if visits is not None else ""
+        return f"  [visits {visits[node.index]}]" if visits is not None else ""
 
     def leaf_lines(node: Node, bar: str) -> None:
         text = leaf_text(node, feature_names, action_names, discrete, digits)
@@ -126,7 +125,6 @@ def export_dot(
 ) -> str:
     """The tree in Graphviz DOT: splits as boxes with their equation, leaves as actions."""
     nodes = list(tree.nodes())
-    index = {id(n): i for i, n in enumerate(nodes)}
     out = [
         "digraph tree {",
         '  node [fontname="Helvetica", fontsize=10];',
@@ -142,8 +140,8 @@ def export_dot(
             out.append(f'  n{i} [shape=box, label="{_esc(label)}{extra}"];')
     for i, n in enumerate(nodes):
         if not n.is_leaf:
-            out.append(f'  n{i} -> n{index[id(n.left)]} [label="yes"];')
-            out.append(f'  n{i} -> n{index[id(n.right)]} [label="no"];')
+            out.append(f'  n{i} -> n{n.left.index} [label="yes"];')  # type: ignore[union-attr]
+            out.append(f'  n{i} -> n{n.right.index} [label="no"];')  # type: ignore[union-attr]
     out.append("}")
     return "\n".join(out)
 

@@ -83,28 +83,9 @@ class TreeModel:
         copies (-1 for a fresh root's weights) and a group id (0: kept, 1: copied parent,
         2: copied leaf), so a search can carry its step sizes over to the grown tree.
         """
-        old_offsets: dict[int, int] = {}
-        off = 0
-        for n in self.tree.nodes():
-            old_offsets[id(n)] = off
-            off += n.fn.n_weights
-        leaf = list(self.tree.nodes())[leaf_index] if leaf_index is not None else self.tree.random_leaf(rng)
-        parent_before = leaf.parent
-        new_parent = self.tree.add_node(rng, leaf=leaf, init_scale=init_scale)
-        sibling = new_parent.right if new_parent.left is leaf else new_parent.left
-        copied = {id(new_parent): (parent_before, 1), id(sibling): (leaf, 2)}
-        source: list[int] = []
-        group: list[int] = []
-        for n in self.tree.nodes():
-            k = n.fn.n_weights
-            if id(n) in old_offsets:
-                source.extend(range(old_offsets[id(n)], old_offsets[id(n)] + k))
-                group.extend([0] * k)
-            else:
-                src, g = copied[id(n)]
-                source.extend(range(old_offsets[id(src)], old_offsets[id(src)] + k) if src is not None else [-1] * k)
-                group.extend([g] * k)
-        return np.asarray(source), np.asarray(group)
+        leaf = self.tree.node(leaf_index) if leaf_index is not None else None
+        _, source, group = self.tree.grow(rng, leaf=leaf, init_scale=init_scale)
+        return source, group
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""

@@ -8,7 +8,10 @@ number of nodes and weights of its subtree, which `add_node` propagates up to th
 The optimizer sees one flat weight vector. Its order is the **pre-order** of the nodes
 (a node, then its left subtree, then its right subtree), each node contributing its
 function's weights in their own flat order (for linear functions row-major
-(n_outputs, n_inputs + 1) with the bias last).
+(n_outputs, n_inputs + 1) with the bias last). Each node knows its pre-order position
+(`Node.index`), kept current by every change of the tree's shape; that position is the one
+index by which the compiled layout, visit counts, exports, readouts and growth's weight map
+refer to a node, and `Tree.offsets` gives where its weights start.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ class TreeFormatError(ValueError):
 class Node:
     """One node: parent, function, weight count, left and right child, subtree counts."""
 
-    __slots__ = ("parent", "fn", "left", "right", "n_nodes", "n_weights")
+    __slots__ = ("parent", "fn", "left", "right", "n_nodes", "n_weights", "index")
 
     def __init__(self, fn: NodeFunction, parent: Node | None = None) -> None:
         self.fn = fn
@@ -40,6 +43,7 @@ class Node:
         self.right: Node | None = None
         self.n_nodes = 1  # nodes in the subtree rooted here
         self.n_weights = fn.n_weights  # weights in the subtree rooted here
+        self.index = -1  # pre-order position in its tree (Tree.renumber)
 
     @property
     def is_leaf(self) -> bool:
@@ -64,6 +68,12 @@ class Tree:
         self.n_inputs = n_inputs
         self.n_outputs = n_outputs
         self.leaf = leaf
+        self.renumber()
+
+    def renumber(self) -> None:
+        """Give every node its pre-order position (`Node.index`)."""
+        for i, node in enumerate(self.nodes()):
+            node.index = i
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -128,8 +138,38 @@ class Tree:
         the old parent's split (or both children are equal), every input reaches a leaf
         with the same function as before: the tree's output is unchanged.
         """
+        return self.grow(rng, leaf, init_scale)[0]
+
+    def grow(
+        self, rng: np.random.Generator, leaf: Node | None = None, init_scale: float = 0.1
+    ) -> tuple[Node, np.ndarray, np.ndarray]:
+        """`add_node`, with the map from the old weight vector to the new one: for every new
+        coordinate the old coordinate it holds or copies (-1 for a fresh root's weights), and a
+        group (0: kept, 1: the copied parent, 2: the copied leaf)."""
         if leaf is None:
             leaf = self.random_leaf(rng)
+        offsets = self.offsets()  # by the old positions, which the nodes keep until renumbered
+        old_parent = leaf.parent
+        new_parent = self._insert(rng, leaf, init_scale)
+        sibling = new_parent.right if new_parent.left is leaf else new_parent.left
+        source: list[int] = []
+        group: list[int] = []
+        for node in self.nodes():
+            if node is new_parent:
+                origin, g = old_parent, 1
+            elif node is sibling:
+                origin, g = leaf, 2
+            else:
+                origin, g = node, 0
+            k = node.fn.n_weights
+            start = offsets[origin.index] if origin is not None else -1
+            source.extend(range(start, start + k) if origin is not None else [-1] * k)
+            group.extend([g] * k)
+        self.renumber()
+        return new_parent, np.asarray(source), np.asarray(group)
+
+    def _insert(self, rng: np.random.Generator, leaf: Node, init_scale: float) -> Node:
+        """Algorithm 3's links and counts: the new parent above `leaf` and its sibling."""
         if not leaf.is_leaf:
             raise ValueError("add_node needs a leaf")
         old_parent = leaf.parent
@@ -174,6 +214,21 @@ class Tree:
             if not node.is_leaf:
                 stack.append(node.right)  # type: ignore[arg-type]
                 stack.append(node.left)  # type: ignore[arg-type]
+
+    def node(self, index: int) -> Node:
+        """The node at pre-order position `index`."""
+        for node in self.nodes():
+            if node.index == index:
+                return node
+        raise IndexError(f"the tree has {self.n_nodes} nodes, no node {index}")
+
+    def offsets(self) -> list[int]:
+        """Where each node's weights start in the flat vector, by pre-order position."""
+        out, off = [], 0
+        for node in self.nodes():
+            out.append(off)
+            off += node.fn.n_weights
+        return out
 
     def leaves(self) -> list[Node]:
         """The leaves, left to right."""
@@ -327,18 +382,14 @@ def prune_unvisited(tree: Tree, counts: list[int], return_index: bool = False) -
     nodes = list(tree.nodes())
     if len(counts) != len(nodes):
         raise ValueError(f"got {len(counts)} counts for a tree of {len(nodes)} nodes")
-    visits = {id(n): c for n, c in zip(nodes, counts)}
-    pruned = tree.copy()
-    # map the copy's nodes to the original's counts by pre-order position
-    visits_copy = {id(n): visits[id(o)] for n, o in zip(pruned.nodes(), nodes)}
-    position = {id(n): i for i, n in enumerate(pruned.nodes())}
+    pruned = tree.copy()  # the same pre-order: each copy's index is its original's
 
     def simplify(node: Node) -> Node:
         while not node.is_leaf:
             left, right = node.left, node.right
-            if visits_copy[id(left)] == 0 and visits_copy[id(right)] > 0:
+            if counts[left.index] == 0 and counts[right.index] > 0:  # type: ignore[union-attr]
                 child = right
-            elif visits_copy[id(right)] == 0 and visits_copy[id(left)] > 0:
+            elif counts[right.index] == 0 and counts[left.index] > 0:  # type: ignore[union-attr]
                 child = left
             else:
                 break
@@ -357,8 +408,10 @@ def prune_unvisited(tree: Tree, counts: list[int], return_index: bool = False) -
     root.parent = None
     pruned.root = root
     pruned.check()
+    kept = [n.index for n in pruned.nodes()]  # the original positions, before renumbering
+    pruned.renumber()
     if return_index:
-        return pruned, [position[id(n)] for n in pruned.nodes()]
+        return pruned, kept
     return pruned
 
 

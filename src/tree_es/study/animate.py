@@ -104,7 +104,6 @@ def _starts_down(env_id: str, start: str) -> bool:
 # ---- the tree diagram --------------------------------------------------------------------------------
 def tree_positions(tree: Tree) -> dict[int, tuple[float, float]]:
     """(x, y) per pre-order index: leaves evenly spaced left to right, parents centred, y = -depth."""
-    index = {id(n): i for i, n in enumerate(tree.nodes())}
     pos: dict[int, tuple[float, float]] = {}
     next_x = [0.0]
 
@@ -114,7 +113,7 @@ def tree_positions(tree: Tree) -> dict[int, tuple[float, float]]:
             next_x[0] += 1.0
         else:
             x = (place(node.left, depth + 1) + place(node.right, depth + 1)) / 2  # type: ignore[arg-type]
-        pos[index[id(node)]] = (x, -float(depth))
+        pos[node.index] = (x, -float(depth))
         return x
 
     place(tree.root, 0)
@@ -123,14 +122,13 @@ def tree_positions(tree: Tree) -> dict[int, tuple[float, float]]:
 
 def leaf_paths(tree: Tree) -> dict[int, tuple[int, ...]]:
     """Pre-order leaf index -> pre-order indices of its root-to-leaf path."""
-    index = {id(n): i for i, n in enumerate(tree.nodes())}
     out: dict[int, tuple[int, ...]] = {}
     for leaf in tree.leaves():
         path, node = [], leaf  # type: list[int], Node | None
         while node is not None:
-            path.append(index[id(node)])
+            path.append(node.index)
             node = node.parent
-        out[index[id(leaf)]] = tuple(reversed(path))
+        out[leaf.index] = tuple(reversed(path))
     return out
 
 
@@ -173,15 +171,14 @@ class _Diagram:
         ax_tree.set_xlim(-0.6, width - 0.4)
         ax_tree.set_ylim(-tree.depth - 0.6, 0.6)
         self.edges: dict[int, Any] = {}
-        index = {id(n): names[i] for i, n in enumerate(nodes)}
         for n in nodes:
-            i = index[id(n)]
+            i = names[n.index]
             if n.parent is not None:
-                p = index[id(n.parent)]
+                p = names[n.parent.index]
                 (line,) = ax_tree.plot([pos[p][0], pos[i][0]], [pos[p][1], pos[i][1]], color=DIM, lw=1.5, zorder=1)
                 self.edges[i] = line
         size = 7 if len(nodes) <= 15 else 5
-        self.edge_colors = {index[id(n)]: LEAF if n.is_leaf else DIM for n in nodes}
+        self.edge_colors = {names[n.index]: LEAF if n.is_leaf else DIM for n in nodes}
         self.boxes = {
             i: ax_tree.text(
                 *pos[i],
@@ -193,7 +190,7 @@ class _Diagram:
                 bbox=dict(boxstyle="round,pad=0.3", fc="white", ec=self.edge_colors[i], lw=1.2),
             )
             for n in nodes
-            for i in [index[id(n)]]
+            for i in [names[n.index]]
         }
         self.drawn = tuple(names)
         self.caption = self.fig.text(0.5, 0.02, "", ha="center", va="bottom", fontsize=8)
@@ -229,7 +226,6 @@ def _play(
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     from tree_es.policy import make_env
 
-    index = {id(n): i for i, n in enumerate(tree.nodes())}
     env = make_env(
         agent.env_id, agent.env_kwargs, render_mode="rgb_array" if keep is not None else None, wrappers=agent.wrappers
     )
@@ -241,7 +237,7 @@ def _play(
         obs, _ = env.reset(seed=int(seed))
         done, t = False, 0
         while not done and (not max_steps or t < max_steps):
-            leaves.append(index[id(tree.leaf_for(agent.adapter.inputs(obs)))])
+            leaves.append(tree.leaf_for(agent.adapter.inputs(obs)).index)
             if keep is not None and t in keep:
                 frames.append(np.asarray(env.render()))
             act = agent.act(obs)

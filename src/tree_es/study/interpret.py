@@ -74,7 +74,6 @@ def trace_episodes(
     agent = Agent(model, meta)
     adapter = agent.adapter
     tree: Tree | None = getattr(model, "tree", None)
-    index = {id(n): i for i, n in enumerate(tree.nodes())} if tree is not None else {}
     features, actions = adapter.feature_names, adapter.action_names
     rows: list[list[float]] = []
     env = make_env(agent.env_id, agent.env_kwargs, wrappers=agent.wrappers)
@@ -83,7 +82,7 @@ def trace_episodes(
             obs, _ = env.reset(seed=int(seed))
             done, t = False, 0
             while not done and (not max_steps or t < max_steps):
-                leaf = index[id(tree.leaf_for(adapter.inputs(obs)))] if tree is not None else -1
+                leaf = tree.leaf_for(adapter.inputs(obs)).index if tree is not None else -1
                 act = agent.act(obs)
                 nxt, reward, terminated, truncated, _ = env.step(act)
                 a = [float(act)] if adapter.discrete else [float(v) for v in np.atleast_1d(act)]
@@ -291,19 +290,17 @@ def rules_table(
     are given. With `prune`, subtrees never visited are dropped first and splits that always
     went one way leave the conditions (exact on the visited inputs); indices stay the
     saved model's."""
-    names = {id(n): i for i, n in enumerate(tree.nodes())}
+    names = list(range(tree.n_nodes))  # the saved model's index of each node, by position
     if visits is not None and prune:
-        pruned, kept = prune_unvisited(tree, list(visits), return_index=True)
-        names = {id(n): kept[i] for i, n in enumerate(pruned.nodes())}
-        tree = pruned
+        tree, names = prune_unvisited(tree, list(visits), return_index=True)
     total = None
     if visits is not None:
-        total = sum(visits[names[id(leaf)]] for leaf in tree.leaves()) or 1
+        total = sum(visits[names[leaf.index]] for leaf in tree.leaves()) or 1
     rows = []
 
     def walk(node: Node, conditions: list[str]) -> None:
         if node.is_leaf:
-            i = names[id(node)]
+            i = names[node.index]
             v = visits[i] if visits is not None else math.nan
             rows.append(
                 {
