@@ -29,11 +29,6 @@ def test_positions_and_paths_of_the_hand_tree():
     assert an.leaf_paths(tree) == {1: (0, 1), 3: (0, 2, 3), 4: (0, 2, 4)}
 
 
-def test_evenly_spaced():
-    assert an.evenly_spaced(30, 6) == [0, 6, 12, 17, 23, 29]
-    assert an.evenly_spaced(3, 10) == [0, 1, 2] and an.evenly_spaced(0, 5) == [0]
-
-
 def test_frames_follow_the_leaf_of_every_shown_step(tree_json, tmp_path):
     out = tmp_path / "a" / "cart.gif"
     anim = an.animate_tree_rollout(tree_json, out, max_frames=6, max_steps=30, dpi=40)

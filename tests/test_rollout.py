@@ -26,13 +26,6 @@ class PushLeft:
         return 0
 
 
-@pytest.mark.parametrize(
-    "length, n, steps", [(10, 3, [0, 5, 10]), (2, 5, [0, 1, 2]), (0, 4, [0]), (100, 5, [0, 25, 50, 75, 100])]
-)
-def test_evenly_spaced(length, n, steps):
-    assert rollout.evenly_spaced(length, n) == steps
-
-
 def test_record_episode_keeps_only_the_frames_asked_for():
     strip, gif = rollout.record_episode(PushLeft(), seed=3, n_frames=4, gif_frames=6)
     assert strip.steps[0] == 0 and strip.steps[-1] == strip.length

@@ -81,19 +81,20 @@ class SpaceError(ConfigError):
     """The environment's spaces are of a kind the adapter cannot map."""
 
 
-def _family(env_id: str) -> str:
+def env_family(env_id: str) -> str:
+    """The name shared by an env's versions and namespaces: module:ns/LunarLander-v3 -> LunarLander."""
     return env_id.split(":")[-1].split("/")[-1].split("-v")[0]
 
 
 def feature_names(env_id: str, n: int) -> list[str]:
     """Readable names of the observation features (x0, x1, ... when unknown)."""
-    names = FEATURE_NAMES.get(_family(env_id))
+    names = FEATURE_NAMES.get(env_family(env_id))
     return list(names) if names and len(names) == n else [f"x{i}" for i in range(n)]
 
 
 def action_names(env_id: str, n: int) -> list[str]:
     """Readable names of the actions or action dimensions (a0, a1, ... when unknown)."""
-    names = ACTION_NAMES.get(_family(env_id))
+    names = ACTION_NAMES.get(env_family(env_id))
     return list(names) if names and len(names) == n else [f"a{i}" for i in range(n)]
 
 

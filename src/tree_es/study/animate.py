@@ -20,7 +20,6 @@ the balancing. It is a real test episode, not a state set by hand.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,8 @@ import numpy as np
 from tree_es.fitness import episode_seeds
 from tree_es.records import Agent, load_model
 from tree_es.tree import Node, Tree, prune_unvisited
+
+from .replay import evenly_spaced, leaf_paths, replay
 
 HANGING_TOL = 0.3
 """Pendulum: an episode starts hanging down when |initial angle| >= pi - HANGING_TOL (rad)."""
@@ -120,18 +121,6 @@ def tree_positions(tree: Tree) -> dict[int, tuple[float, float]]:
     return pos
 
 
-def leaf_paths(tree: Tree) -> dict[int, tuple[int, ...]]:
-    """Pre-order leaf index -> pre-order indices of its root-to-leaf path."""
-    out: dict[int, tuple[int, ...]] = {}
-    for leaf in tree.leaves():
-        path, node = [], leaf  # type: list[int], Node | None
-        while node is not None:
-            path.append(node.index)
-            node = node.parent
-        out[leaf.index] = tuple(reversed(path))
-    return out
-
-
 def _node_label(node: Node, i: int, action_names: Sequence[str], discrete: bool) -> str:
     if not node.is_leaf:
         return f"split {i}"
@@ -212,42 +201,22 @@ class _Diagram:
 
 
 # ---- playing and writing -------------------------------------------------------------------------------
-def evenly_spaced(length: int, n: int) -> list[int]:
-    """At most n distinct steps from 0 to length - 1, evenly spaced, both ends kept."""
-    if length <= 1:
-        return [0]
-    return sorted({int(round(x)) for x in np.linspace(0, length - 1, min(n, length))})
-
-
 def _play(
     agent: Agent, tree: Tree, seed: int, keep: set[int] | None, max_steps: int | None
 ) -> tuple[list[int], list[np.ndarray], float, list[Any]]:
     """Leaves and actions of every step; frames of the kept steps (None: no rendering)."""
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    from tree_es.policy import make_env
-
-    env = make_env(
-        agent.env_id, agent.env_kwargs, render_mode="rgb_array" if keep is not None else None, wrappers=agent.wrappers
-    )
     leaves: list[int] = []
     frames: list[np.ndarray] = []
     actions: list[Any] = []
     ret = 0.0
-    try:
-        obs, _ = env.reset(seed=int(seed))
-        done, t = False, 0
-        while not done and (not max_steps or t < max_steps):
-            leaves.append(tree.leaf_for(agent.adapter.inputs(obs)).index)
-            if keep is not None and t in keep:
-                frames.append(np.asarray(env.render()))
-            act = agent.act(obs)
-            actions.append(act)
-            obs, reward, terminated, truncated, _ = env.step(act)
-            ret += float(reward)
-            t += 1
-            done = terminated or truncated
-    finally:
-        env.close()
+    for step in replay(agent, seed, tree=tree, inputs=agent.adapter.inputs, render=keep, max_steps=max_steps):
+        if step.final:
+            break
+        leaves.append(step.leaf)
+        if step.frame is not None:
+            frames.append(step.frame)
+        actions.append(step.action)
+        ret += step.reward
     return leaves, frames, ret, actions
 
 

@@ -34,8 +34,11 @@ import pandas as pd
 
 from tree_es.export import equation, leaf_text
 from tree_es.fitness import episode_seeds
+from tree_es.policy import env_family
 from tree_es.records import Agent, load_model
 from tree_es.tree import Node, Tree, prune_unvisited
+
+from .replay import replay
 
 BALANCE_ANGLE = math.pi / 4
 """Pendulum: |angle from upright| at most this (45 degrees) is the balancing phase."""
@@ -55,10 +58,6 @@ RULE_COLUMNS = ["leaf", "depth", "conditions", "rule", "visits", "share"]
 
 
 # ---- replaying test episodes ---------------------------------------------------------------------
-def _family(env_id: str) -> str:
-    return env_id.split("/")[-1].split("-v")[0]
-
-
 def trace_episodes(
     model: Any, meta: dict[str, Any], seeds: Iterable[int], max_steps: int | None = None
 ) -> pd.DataFrame:
@@ -69,27 +68,18 @@ def trace_episodes(
     env (columns `act_<name>`); observations are the raw ones the policy saw (`obs_<name>`).
     The frame's attrs hold env, kind, discrete, feature_names and action_names.
     """
-    from tree_es.policy import make_env
-
     agent = Agent(model, meta)
     adapter = agent.adapter
     tree: Tree | None = getattr(model, "tree", None)
     features, actions = adapter.feature_names, adapter.action_names
     rows: list[list[float]] = []
-    env = make_env(agent.env_id, agent.env_kwargs, wrappers=agent.wrappers)
-    try:
-        for episode, seed in enumerate(seeds):
-            obs, _ = env.reset(seed=int(seed))
-            done, t = False, 0
-            while not done and (not max_steps or t < max_steps):
-                leaf = tree.leaf_for(adapter.inputs(obs)).index if tree is not None else -1
-                act = agent.act(obs)
-                nxt, reward, terminated, truncated, _ = env.step(act)
-                a = [float(act)] if adapter.discrete else [float(v) for v in np.atleast_1d(act)]
-                rows.append([episode, int(seed), t, leaf, *a, float(reward), *map(float, obs)])
-                obs, t, done = nxt, t + 1, terminated or truncated
-    finally:
-        env.close()
+    for episode, seed in enumerate(seeds):
+        for step in replay(agent, int(seed), tree=tree, inputs=adapter.inputs, max_steps=max_steps):
+            if step.final:
+                break
+            act = step.action
+            a = [float(act)] if adapter.discrete else [float(v) for v in np.atleast_1d(act)]
+            rows.append([episode, int(seed), step.t, step.leaf, *a, step.reward, *map(float, step.obs)])
     act_cols = ["action"] if adapter.discrete else [f"act_{a}" for a in actions]
     columns = ["episode", "seed", "step", "leaf", *act_cols, "reward", *[f"obs_{f}" for f in features]]
     frame = pd.DataFrame(rows, columns=columns)
@@ -229,7 +219,7 @@ def phase_table(trace: pd.DataFrame, phase: Callable[[pd.DataFrame], pd.Series] 
     what the leaf does there; on Pendulum also `pumping`, the share of its steps whose torque
     is along the angular velocity (adds energy to the swing)."""
     if phase is None:
-        phase = PHASES.get(_family(str(trace.attrs.get("env", ""))), lambda t: pd.Series("all", index=t.index))
+        phase = PHASES.get(env_family(str(trace.attrs.get("env", ""))), lambda t: pd.Series("all", index=t.index))
     labels = phase(trace)
     names = trace.attrs.get("action_names") or _names_from(trace)
     discrete = "action" in trace.columns

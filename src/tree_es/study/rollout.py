@@ -16,29 +16,19 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
+
+from .replay import Agent, evenly_spaced, replay
 
 log = logging.getLogger(__name__)
 
 GIF_MAX_BYTES = 3 * 2**20
 """The GIF is made smaller (fewer frames, then fewer pixels) until it fits."""
-
-
-class Agent(Protocol):
-    """What a rollout needs of a policy; `tree_es.records.Agent` is one."""
-
-    env_id: str
-    env_kwargs: dict
-    wrappers: tuple
-
-    def act(self, obs: np.ndarray) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -52,43 +42,16 @@ class Episode:
     seed: int
 
 
-def _make_env(agent: Agent, render: bool) -> Any:
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # pygame must not look for a display
-    from ..policy import make_env
-
-    return make_env(
-        agent.env_id, agent.env_kwargs, render_mode="rgb_array" if render else None, wrappers=agent.wrappers
-    )
-
-
 def _play(agent: Agent, seed: int, keep: set[int] | None, max_steps: int | None) -> Episode:
     """Play one episode; render the steps in `keep` (None: render nothing)."""
-    env = _make_env(agent, render=keep is not None)
     frames, steps, ret, t = [], [], 0.0, 0
-    try:
-        obs, _ = env.reset(seed=int(seed))
-        if keep is not None and 0 in keep:
-            frames.append(env.render())
-            steps.append(0)
-        done = False
-        while not done and (max_steps is None or t < max_steps):
-            obs, reward, terminated, truncated, _ = env.step(agent.act(obs))
-            ret += float(reward)
-            t += 1
-            done = terminated or truncated
-            if keep is not None and t in keep:
-                frames.append(env.render())
-                steps.append(t)
-    finally:
-        env.close()
+    for step in replay(agent, seed, render=keep, max_steps=max_steps):
+        if step.frame is not None:
+            frames.append(step.frame)
+            steps.append(step.t)
+        ret += step.reward
+        t = step.t
     return Episode(frames, steps, ret, t, int(seed))
-
-
-def evenly_spaced(length: int, n: int) -> list[int]:
-    """n steps from 0 to length inclusive, evenly spaced and distinct: (10, 3) -> [0, 5, 10]."""
-    if length <= 0:
-        return [0]
-    return sorted({int(round(x)) for x in np.linspace(0, length, min(n, length + 1))})
 
 
 def record_episode(
@@ -96,8 +59,8 @@ def record_episode(
 ) -> tuple[Episode, Episode]:
     """The filmstrip's and the GIF's frames of one episode (the same play, rendered once)."""
     probe = _play(agent, seed, None, max_steps)
-    strip_steps = evenly_spaced(probe.length, n_frames)
-    gif_steps = evenly_spaced(probe.length, gif_frames)
+    strip_steps = evenly_spaced(probe.length + 1, n_frames)  # the states 0 .. length
+    gif_steps = evenly_spaced(probe.length + 1, gif_frames)
     full = _play(agent, seed, set(strip_steps) | set(gif_steps), max_steps)
     if full.length != probe.length or not math.isclose(full.ret, probe.ret, rel_tol=1e-9, abs_tol=1e-9):
         log.warning(
