@@ -6,14 +6,16 @@
     tree-es status results/          # running and finished runs, from their files
 
 Usage errors (bad options, bad config values, unreadable model files) print one line and
-exit with code 2; no traceback.
+exit with code 2; no traceback. A ``module:Env-v0`` id read from a file (a model file, a
+--config file) imports its module only if it is named by --allow-import; an id given with
+--env on the command line is allowed by that. Text from data files is printed escaped
+(`tree_es.safeio.printable`).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 from collections.abc import Sequence
@@ -72,6 +74,17 @@ def _add_train_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--" + s.name.replace("_", "-"), **kw)
 
 
+def _add_allow_import(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--allow-import",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="let a module:Env-v0 id read from a file import MODULE (repeatable); without it such "
+        "a file imports nothing",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of `tree-es` (all subcommands)."""
     from . import __version__
@@ -112,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds between progress lines when stderr is not a terminal (a bar when it is)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress line or bar")
+    _add_allow_import(t)
     _add_train_options(t)
 
     e = sub.add_parser(
@@ -124,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=None, help="run seed whose test seeds to use (default: the run's own)")
     e.add_argument("--backend", choices=BACKENDS, default="gymnasium", help="simulator")
     e.add_argument("--csv", type=Path, default=None, help="also write one row per episode here")
+    _add_allow_import(e)
 
     s = sub.add_parser(
         "show",
@@ -164,15 +179,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The TrainConfig given by --config and the options (options win)."""
+    from .safeio import CONFIG_BYTES, ReadError, load_json
+
     data: dict[str, Any] = {}
     if args.config is not None:
         try:
-            data = json.loads(Path(args.config).read_text())
-        except (OSError, ValueError, RecursionError) as err:  # ValueError: bad JSON or not UTF-8
-            reason = getattr(err, "strerror", None) or type(err).__name__
-            raise ConfigError(
-                f"--config {args.config}: cannot read a JSON object ({reason}: {err})".splitlines()[0]
-            ) from None
+            data = load_json(args.config, CONFIG_BYTES, "config file")
+        except ReadError as err:
+            raise ConfigError(f"--config {err}") from None
         if isinstance(data, dict) and "config" in data and isinstance(data["config"], dict):
             data = data["config"]  # a run.json works too
         if not isinstance(data, dict):
@@ -218,6 +232,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     from .fitness import Evaluator, episode_seeds
     from .records import load_model, model_shape, read_run_record, write_csv
+    from .safeio import printable
     from .tree import TreeFormatError
 
     if args.episodes < 1:
@@ -246,13 +261,13 @@ def _evaluate(args: argparse.Namespace) -> int:
         shape = model_shape(model)
         if shape != (adapter.n_inputs, adapter.n_outputs):
             raise TreeFormatError(
-                f"{args.model}: the model maps {shape[0]} inputs to {shape[1]} outputs, but {meta['env']} has "
+                f"{args.model}: the model maps {shape[0]} inputs to {shape[1]} outputs, but {printable(meta['env'])} has "
                 f"{adapter.n_inputs} observations and {adapter.n_outputs} actions"
             )
         ep = ev.episodes(model.layout(), model.get_weights()[None, :], seeds)
     r = ep.returns[0]
     print(
-        f"{meta['env']}: mean {np.mean(r):.2f} ± {np.std(r):.2f}, median {np.median(r):.2f}, "
+        f"{printable(meta['env'])}: mean {np.mean(r):.2f} ± {np.std(r):.2f}, median {np.median(r):.2f}, "
         f"min {np.min(r):.2f}, max {np.max(r):.2f} over {args.episodes} episodes (test seeds of run seed {seed})"
     )
     if args.csv:
@@ -270,6 +285,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     from .export import export_dot, export_text
     from .records import load_model
+    from .safeio import printable
     from .tree import prune_with_visits
 
     if not 1 <= args.digits <= 17:
@@ -283,13 +299,11 @@ def _show(args: argparse.Namespace) -> int:
     if visits is not None and not args.no_prune:
         before = tree.n_nodes
         tree, visits = prune_with_visits(tree, visits)
-        header = (
-            f"# {meta['env']}: {before} nodes, {tree.n_nodes} after pruning nodes never visited on the test episodes"
-        )
+        header = f"# {printable(meta['env'])}: {before} nodes, {tree.n_nodes} after pruning nodes never visited on the test episodes"
     else:
-        header = f"# {meta['env']}: {tree.n_nodes} nodes"
-    names = meta.get("feature_names") or [f"x{i}" for i in range(tree.n_inputs)]
-    actions = meta.get("action_names") or [f"a{i}" for i in range(tree.n_outputs)]
+        header = f"# {printable(meta['env'])}: {tree.n_nodes} nodes"
+    names = [printable(n) for n in meta.get("feature_names") or [f"x{i}" for i in range(tree.n_inputs)]]
+    actions = [printable(a) for a in meta.get("action_names") or [f"a{i}" for i in range(tree.n_outputs)]]
     discrete = bool(meta.get("discrete", True))
     shown_visits = visits if args.stats else None
     if args.dot:
@@ -306,7 +320,7 @@ def _status(args: argparse.Namespace) -> int:
     missing = [str(p) for p in args.paths if not p.is_dir()]
     if missing:
         raise ConfigError(f"no such folder: {', '.join(missing)}")
-    print(format_status(collect(args.paths)))
+    print(printable_lines(format_status(collect(args.paths))))
     return 0
 
 
@@ -318,34 +332,46 @@ def _compare(args: argparse.Namespace) -> int:
         table, written = compare_runs(args.runs, args.out, FigureOptions(grid_points=args.grid_points, reps=args.reps))
     except ValueError as err:
         raise ConfigError(str(err)) from None
-    print(table)
-    print("\n".join(f"wrote {p}" for p in written))
+    print(printable_lines(table))
+    print(printable_lines("\n".join(f"wrote {p}" for p in written)))
     return 0
 
 
 def one_line(text: str) -> str:
     """A message as one printable line: control characters (a newline in a user's value)
     escaped as Python would write them."""
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text.strip())
+    from .safeio import printable
+
+    return printable(text.strip())
+
+
+def printable_lines(text: str) -> str:
+    """Lines of output whose cells come from data files, each escaped (`safeio.printable`)."""
+    from .safeio import printable
+
+    return "\n".join(printable(line) for line in text.split("\n"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `tree-es` command."""
     from .fitness import EnvError
+    from .policy import allowing, env_module
     from .search import Interrupted
     from .tree import TreeFormatError
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    command = {"train": _train, "evaluate": _evaluate, "show": _show, "status": _status, "compare": _compare}
     try:
-        return {"train": _train, "evaluate": _evaluate, "show": _show, "status": _status, "compare": _compare}[
-            args.command
-        ](args)
+        # --env typed on the command line allows its own module
+        modules = [*getattr(args, "allow_import", []), *filter(None, [env_module(getattr(args, "env", None) or "")])]
+        with allowing(modules):
+            return command[args.command](args)
     except (ConfigError, TreeFormatError) as err:
         print(f"tree-es {args.command}: error: {one_line(str(err))}", file=sys.stderr)
         return EXIT_USAGE
     except EnvError as err:
-        print(f"tree-es {args.command}: environment error: {err}", file=sys.stderr)
+        print(f"tree-es {args.command}: environment error: {one_line(str(err))}", file=sys.stderr)
         return 1
     except Interrupted as err:
         print(f"tree-es {args.command}: {err}", file=sys.stderr)

@@ -12,7 +12,10 @@ clipping into the bounds (constant and linear leaves) or by rescaling from (0, 1
 (perceptron leaves). Any env with a `Box` observation space and a `Discrete` or `Box`
 action space works; others get a `SpaceError` (Dict or Tuple observations work through the
 `wrappers` setting, e.g. FlattenObservation, which `make_env` applies). Env ids may be
-``module:Env-v0`` (the module is imported first, registering the env), as in `gymnasium.make`.
+``module:Env-v0`` (the module is imported first, registering the env), as in `gymnasium.make`,
+but only a module the user allowed (`allow_import`: ``--allow-import`` on the command line,
+``allow_import`` in the workflow config): an env id read from a model file, a run folder or a
+table never imports code by itself.
 """
 
 from __future__ import annotations
@@ -22,7 +25,10 @@ import importlib
 import inspect
 import json
 import math
-from collections.abc import Sequence
+import os
+import re
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,19 +103,78 @@ def action_names(env_id: str, n: int) -> list[str]:
     return list(names) if names and len(names) == n else [f"a{i}" for i in range(n)]
 
 
+# ---- which modules an env id may import ----------------------------------------------------
+#: the environment variable holding the allowed modules (comma-separated), so that the
+#: processes a run starts (workers, the pipeline's jobs) allow the same ones
+ALLOW_ENV = "TREE_ES_ALLOW_IMPORT"
+_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def env_module(env_id: str) -> str:
+    """The module a ``module:Env-v0`` id names ('' for a registered id)."""
+    return env_id.rpartition(":")[0] if isinstance(env_id, str) else ""
+
+
+def allowed_modules() -> frozenset[str]:
+    """The modules ``module:Env-v0`` ids may import in this process."""
+    return frozenset(m for m in os.environ.get(ALLOW_ENV, "").split(",") if m)
+
+
+def _checked(modules: Iterable[str]) -> list[str]:
+    modules = list(modules)
+    bad = [m for m in modules if not isinstance(m, str) or not _MODULE.fullmatch(m)]
+    if bad:
+        raise ConfigError(f"allow_import: {bad[0]!r} is not a module name such as mypackage.envs")
+    return modules
+
+
+def allow_import(modules: Iterable[str]) -> None:
+    """Let ``module:Env-v0`` ids import `modules`, in this process and the ones it starts."""
+    os.environ[ALLOW_ENV] = ",".join(sorted(allowed_modules() | set(_checked(modules))))
+
+
+@contextmanager
+def allowing(modules: Iterable[str]) -> Iterator[None]:
+    """`allow_import` for the duration of a `with` block."""
+    before = os.environ.get(ALLOW_ENV)
+    allow_import(modules)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(ALLOW_ENV, None)
+        else:
+            os.environ[ALLOW_ENV] = before
+
+
+def import_refusal(env_id: str, how: str = "pass --allow-import {module}") -> str:
+    """Why `env_id` may not import its module here ('' if it may): `how` says how to allow it."""
+    module = env_module(env_id)
+    if not module or module in allowed_modules():
+        return ""
+    return (
+        f"{env_id!r} names module {module!r}, and tree-es imports a module named by a file only when "
+        f"allowed; {how.format(module=module)} if you trust it"
+    )
+
+
 def check_env_id(env_id: str) -> gym.envs.registration.EnvSpec:
     """The registered spec of `env_id`, or a ConfigError suggesting close registered ids.
 
     ``module:Env-v0`` (as `gymnasium.make` accepts it) imports `module` first, which
-    registers the env; the spec of ``Env-v0`` is returned.
+    registers the env, if the module is allowed (`allow_import`); the spec of ``Env-v0`` is
+    returned. A module that raises, or calls sys.exit, while it is imported is an error.
     """
     if not isinstance(env_id, str) or not env_id.strip():
         raise ConfigError(f"env: expected a Gymnasium id such as 'CartPole-v1', got {env_id!r}")
     module, _, name = env_id.rpartition(":")
     if module:
+        refusal = import_refusal(env_id, "pass --allow-import {module} (the pipeline: allow_import in its config)")
+        if refusal:
+            raise ConfigError(f"env: {refusal}")
         try:
             importlib.import_module(module)
-        except Exception as err:  # noqa: BLE001 - any failure to import is the user's module
+        except (Exception, SystemExit) as err:  # noqa: BLE001 - any failure to import is the user's module
             raise ConfigError(
                 f"env: cannot import module {module!r} of {env_id!r} ({type(err).__name__}: {_first_line(err)}); "
                 "is it installed or on PYTHONPATH?"
