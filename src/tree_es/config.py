@@ -349,8 +349,9 @@ class Spec:
     """What one setting accepts, derived from its annotation and metadata.
 
     `kind` is one of int, float, bool, choice, text, json (a dict), sizes (tuple of ints),
-    names (tuple of choices). Table columns that are not TrainConfig fields (experiment,
-    seeds) are Specs too (tree_es.experiments).
+    names (tuple of choices), name (text that names a folder: matching `pattern`, and never
+    `/` or `..` nor over `max_len` bytes whatever the pattern). Table columns that are not
+    TrainConfig fields (experiment, seeds) are Specs too (tree_es.experiments).
     """
 
     name: str
@@ -367,6 +368,7 @@ class Spec:
     column: bool = True
     cell: str = ""
     pattern: str | None = None
+    max_len: int | None = None
 
     # -- words ------------------------------------------------------------------------
     def allowed(self) -> str:
@@ -383,6 +385,11 @@ class Spec:
             return "positive integer sizes such as 16 or 16,16"
         if self.kind == "text":
             return "text matching " + self.pattern if self.pattern else "non-empty text"
+        if self.kind == "name":
+            return (
+                f"a name matching {self.pattern}, without / or .., of at most {self.max_len} characters "
+                "(the file names made from it stay under 255 bytes)"
+            )
         noun = "an integer" if self.kind == "int" else "a finite number"
         bounds = [f"{op} {_num(v)}" for op, v in ((">=", self.ge), (">", self.gt), ("<=", self.le)) if v is not None]
         text = noun + (" " + " and ".join(bounds) if bounds else "")
@@ -416,13 +423,15 @@ class Spec:
             return isinstance(value, dict) and all(isinstance(k, str) for k in value)
         if kind == "sizes":
             return isinstance(value, tuple) and bool(value) and all(_is_int(v) and v >= 1 for v in value)
-        if kind == "text":
+        if kind in ("text", "name"):
             import re
 
             return (
                 isinstance(value, str)
                 and bool(value.strip())
                 and (self.pattern is None or re.fullmatch(self.pattern, value) is not None)
+                and (kind == "text" or ("/" not in value and ".." not in value and "\0" not in value))
+                and (self.max_len is None or len(value.encode()) <= self.max_len)
             )
         if kind == "int" and not _is_int(value):
             return False
@@ -502,10 +511,14 @@ class Spec:
             prop = {"type": "object"}
         elif kind == "sizes":
             prop = {"type": "array", "minItems": 1, "items": {"type": "integer", "minimum": 1}}
-        elif kind == "text":
+        elif kind in ("text", "name"):
             prop = {"type": "string", "minLength": 1}
+            if self.max_len is not None:
+                prop["maxLength"] = self.max_len
             if self.pattern:
                 prop["pattern"] = self.pattern
+            if kind == "name":
+                prop["not"] = {"pattern": "/|\\.\\."}
         else:
             prop = {"type": "integer" if kind == "int" else "number"}
             for key, value in (("minimum", self.ge), ("exclusiveMinimum", self.gt), ("maximum", self.le)):

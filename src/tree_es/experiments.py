@@ -23,6 +23,7 @@ import json
 import math
 import re
 import sys
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -36,12 +37,16 @@ CONFIG_SCHEMA_PATH = ROOT / "workflow" / "schemas" / "config.schema.yaml"
 README_PATH = ROOT / "config" / "README.md"
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+#: longest experiment name: a folder name, and within 255 bytes with what is added to it
+#: (a run folder's temporary ``.<name>.new-<pid>`` beside it when trained with --out)
+NAME_MAX = 200
 TABLE_ONLY = {
     "experiment": Spec(
         "experiment",
-        "text",
+        "name",
         "unique name of the row; the run folders are results/runs/{experiment}/seed{seed}",
         pattern=NAME_PATTERN,
+        max_len=NAME_MAX,
     ),
     "seeds": Spec(
         "seeds", "int", "number of seeds; the row runs with seeds first_seed, first_seed + 1, ...", ge=1, le=1000
@@ -159,23 +164,14 @@ def _as_kwargs(env_kwargs: Any) -> dict:
 
 # ---- reading the table ----------------------------------------------------------------------
 def read_text(path: str | Path, what: str = "experiments table") -> str:
-    """A table's text: UTF-8, with or without a byte-order mark; other encodings refused."""
+    """A table's text: a regular file of at most `safeio.TABLE_BYTES`, UTF-8 with or without a
+    byte-order mark; other encodings refused."""
+    from .safeio import TABLE_BYTES, decode, read_bytes
+
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: {what} not found (set it with --config experiments=PATH)") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a folder, not a {what}") from None
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read the {what} ({err.strerror})") from None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        line = data[: err.start].count(b"\n") + 1
-        raise ConfigError(
-            f"{path}, line {line}: not UTF-8 text (byte {data[err.start]:#04x}); save the {what} as UTF-8"
-        ) from None
+    if not path.exists() and not path.is_symlink():
+        raise ConfigError(f"{path}: {what} not found (set it with --config experiments=PATH)")
+    return decode(read_bytes(path, TABLE_BYTES, what), path, what)
 
 
 def read_rows(path: str | Path) -> tuple[int, list[str], list[tuple[int, list[str]]]]:
@@ -201,8 +197,19 @@ def read_rows(path: str | Path) -> tuple[int, list[str], list[tuple[int, list[st
     return header_line, header, rows
 
 
-def load_experiments(path: str | Path, check_envs: bool = True) -> list[Experiment]:
-    """Parse and check an experiments table; raises one ConfigError listing every problem."""
+def load_experiments(path: str | Path, check_envs: bool = True, allow_import: Iterable[str] = ()) -> list[Experiment]:
+    """Parse and check an experiments table; raises one ConfigError listing every problem.
+
+    A row whose env is ``module:Env-v0`` is refused, before anything is imported, unless the
+    module is in `allow_import` (the workflow config's `allow_import`) or allowed already
+    (`policy.allow_import`)."""
+    from .policy import allowing, import_refusal
+
+    with allowing(allow_import):
+        return _load_experiments(Path(path), check_envs, import_refusal)
+
+
+def _load_experiments(path: Path, check_envs: bool, import_refusal: Callable[..., str]) -> list[Experiment]:
     path = Path(path)
     props = columns()
     header_line, header, rows = read_rows(path)
@@ -238,6 +245,9 @@ def load_experiments(path: str | Path, check_envs: bool = True) -> list[Experime
             )
         elif name:
             seen[name] = lineno
+        refusal = import_refusal(record.get("env", ""), ALLOW_HINT)
+        if refusal:
+            row_problems.append(f"{where}, column env: {refusal}")
         if row_problems:
             problems += row_problems
             continue
@@ -265,6 +275,9 @@ def load_experiments(path: str | Path, check_envs: bool = True) -> list[Experime
     if problems:
         raise ConfigError("\n".join(problems))
     return experiments
+
+
+ALLOW_HINT = "list it under allow_import in the workflow config (allow_import: [{module}])"
 
 
 def _parse_row(cells: dict[str, str], props: dict[str, Spec], where: str) -> tuple[dict[str, Any], list[str]]:
