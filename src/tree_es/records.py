@@ -2,9 +2,12 @@
 
 Files of a run folder (see docs/architecture.md): `log.csv` (one row per generation),
 `tree.json` (the incumbent model), `eval.csv` (test episodes) and `run.json` (config,
-seeds, versions, results, and the SHA-256 of the other three, checked when they are read).
-The four are published together by `write_run_folder` (a temporary folder, then renames), so
-a folder never pairs files of two runs; single files are written atomically.
+seeds, versions, results, the SHA-256 of the other three, and the SHA-256 of its own fields,
+`digest`). The four are published together by `write_run_folder` (a temporary folder, then
+renames), so a folder never pairs files of two runs; single files are written atomically.
+`read_run_record` is the one check of a folder's digests, used by every reader of run
+folders (evaluate, show, status, compare, the pipeline's aggregate); all reads go through
+`tree_es.safeio` (bounded, regular files only).
 """
 
 from __future__ import annotations
@@ -253,17 +256,24 @@ def digest(text: str | bytes) -> str:
     return hashlib.sha256(text.encode() if isinstance(text, str) else text).hexdigest()
 
 
+def record_digest(record: dict[str, Any]) -> str:
+    """SHA-256 of a run.json record's fields (`digest` left out), over their canonical JSON."""
+    fields = _clean({k: v for k, v in record.items() if k != "digest"})
+    return digest(json.dumps(fields, sort_keys=True, separators=(",", ":"), ensure_ascii=True))
+
+
 def write_run_folder(out_dir: Path, files: dict[str, str], record: dict[str, Any]) -> dict[str, Any]:
     """Publish a run's final files so that the folder never pairs files of two runs.
 
-    `record` (run.json) gets a ``files`` entry with the SHA-256 of each of `files`; all are
-    written into a temporary folder beside `out_dir`, which then replaces it: the old
+    `record` (run.json) gets a ``files`` entry with the SHA-256 of each of `files` and a
+    ``digest`` of its own fields (`record_digest`); all are written into a temporary folder beside `out_dir`, which then replaces it: the old
     folder is renamed away, the new one renamed into place, and the old one removed. A kill
     at any point leaves either the old folder, no folder, or the new one, never a mixture.
     Returns the record as written.
     """
     out_dir = Path(out_dir)
     record = {**record, "files": {name: digest(text) for name, text in files.items()}}
+    record["digest"] = record_digest(record)
     new = out_dir.with_name(f".{out_dir.name}.new-{os.getpid()}")
     old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
     for stale in (new, old):
@@ -299,28 +309,65 @@ def remove_stale_parts(out_dir: Path) -> None:
             os.replace(part, out_dir)
 
 
-def read_run_record(folder: Path) -> dict[str, Any] | None:
-    """A run folder's run.json, checked against the files it describes; None if absent.
+#: the files a complete run folder's run.json lists (and so the files its digests cover)
+LISTED_FILES = ("log.csv", "tree.json", "eval.csv")
 
-    Raises TreeFormatError when run.json is unreadable or a file it lists has other content
-    (a folder holding files of two runs)."""
-    path = Path(folder) / "run.json"
-    if not path.is_file():
+
+def read_run_record(folder: Path, required: tuple[str, ...] = ()) -> dict[str, Any] | None:
+    """A run folder's run.json, checked against its own digest and the files it lists; None if
+    the folder has no run.json.
+
+    Raises TreeFormatError, naming the file, when run.json is unreadable (`tree_es.safeio`), has
+    no digest or one its fields do not match, lists a file that is not a plain name inside the
+    folder (an absolute path, ``..``, a symbolic link) or whose content differs (a folder holding
+    files of two runs, or an edited file), or does not list each of `required`."""
+    from .safeio import MODEL_BYTES, RUN_FILE_BYTES, RUN_RECORD_BYTES, ReadError, load_json, read_bytes
+
+    folder = Path(folder)
+    path = folder / "run.json"
+    if not os.path.lexists(path):
         return None
+    rerun = "rerun training for this folder"
     try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise TreeFormatError(f"{path}: unreadable ({type(err).__name__}); rerun training for this folder") from None
+        record = load_json(path, RUN_RECORD_BYTES, "run.json", follow=False)
+    except ReadError as err:
+        raise TreeFormatError(f"{err}; {rerun}") from None
     if not isinstance(record, dict):
-        raise TreeFormatError(f"{path}: not a run record")
-    for name, expected in (record.get("files") or {}).items():
-        target = Path(folder) / str(name)
-        if target.is_file() and digest(target.read_bytes()) != expected:
+        raise TreeFormatError(f"{path}: not a run record (a JSON object); {rerun}")
+    if "digest" not in record:
+        raise TreeFormatError(
+            f"{path}: has no digest of its fields (written by an older tree-es?); {rerun}, or add it with "
+            "python tools/run_digests.py if you trust the folder"
+        )
+    if record["digest"] != record_digest(record):
+        raise TreeFormatError(f"{path}: its fields do not match its digest (edited after the run?); {rerun}")
+    files = record.get("files") or {}
+    if not isinstance(files, dict):
+        raise TreeFormatError(f"{path}: 'files' must map file names to SHA-256 digests; {rerun}")
+    unlisted = [name for name in required if name not in files]
+    if unlisted:
+        raise TreeFormatError(f"{path}: lists no digest of {', '.join(unlisted)}; {rerun}")
+    for name, expected in files.items():
+        if not _plain_name(name) or not isinstance(expected, str):
+            raise TreeFormatError(f"{path}: lists {name!r}, which is not a file of this folder; {rerun}")
+        target = folder / name
+        if not os.path.lexists(target):
+            continue
+        try:
+            data = read_bytes(target, MODEL_BYTES if name == "tree.json" else RUN_FILE_BYTES, name, follow=False)
+        except ReadError as err:
+            raise TreeFormatError(f"{err}; {rerun}") from None
+        if digest(data) != expected:
             raise TreeFormatError(
-                f"{target}: does not match {path} (the folder holds files of two runs); rerun training "
-                "for this folder, or evaluate a copy of the file outside it"
+                f"{target}: does not match {path} (the folder holds files of two runs, or an edited file); "
+                f"{rerun}, or evaluate a copy of the file outside it"
             )
     return record
+
+
+def _plain_name(name: Any) -> bool:
+    """A file name directly inside a folder: not empty, absolute, ``.``, ``..`` or a path."""
+    return isinstance(name, str) and name not in ("", ".", "..", "run.json") and not any(c in name for c in "/\\\0")
 
 
 def model_record(
@@ -352,21 +399,15 @@ def model_record(
 
 def read_model_file(path: Path) -> dict[str, Any]:
     """Read and check a tree.json; raises TreeFormatError naming the file and the problem."""
+    from .safeio import MODEL_BYTES, ReadError, load_json
+
     path = Path(path)
+    if path.is_dir():
+        raise TreeFormatError(f"{path}: is a folder; give the tree.json inside it")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise TreeFormatError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise TreeFormatError(f"{path}: is a folder; give the tree.json inside it") from None
-    except UnicodeDecodeError:
-        raise TreeFormatError(f"{path}: not a text file (not UTF-8); expected a tree.json") from None
-    except OSError as err:
-        raise TreeFormatError(f"{path}: cannot read it ({err.strerror})") from None
-    except RecursionError:
-        raise TreeFormatError(f"{path}: nested too deeply to be a tree.json") from None
-    except json.JSONDecodeError as err:
-        raise TreeFormatError(f"{path}: not valid JSON (truncated?): {err.msg} at line {err.lineno}") from None
+        data = load_json(path, MODEL_BYTES, "tree.json")
+    except ReadError as err:
+        raise TreeFormatError(str(err)) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise TreeFormatError(f"{path}: not a tree-es model file (expected format {FORMAT!r})")
     if data.get("version") != VERSION:
@@ -387,7 +428,7 @@ def load_model(path: Path) -> tuple[Any, dict[str, Any]]:
     path = Path(path)
     data = read_model_file(path)
     if path.name == "tree.json":
-        read_run_record(path.parent)  # checks the digest of this file, if run.json lists it
+        read_run_record(path.parent)  # checks run.json's digests, this file's among them
     if not isinstance(data["env"], str) or not isinstance(data.get("env_kwargs") or {}, dict):
         raise TreeFormatError(f"{path}: 'env' must be an id and 'env_kwargs' an object")
     from .config import spec
