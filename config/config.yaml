@@ -18,6 +18,10 @@ shipped:
   - config/growth_walker.tsv
   - config/growth_lander.tsv
 
+# Modules that module:Env-v0 ids of the tables may import (a row naming any other is refused
+# before any job); registered Gymnasium ids need none. List only modules you trust.
+allow_import: []
+
 # Environments that several models solve within a few generations: they check the pipeline,
 # so the discussion does not count them as evidence on the hypothesis (their verdicts stay).
 sanity_checks: [CartPole-v1, Acrobot-v1]

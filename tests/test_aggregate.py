@@ -16,6 +16,7 @@ import pytest
 
 from tree_es.config import TrainConfig
 from tree_es.experiments import env_slug
+from tree_es.records import record_digest
 from tree_es.study.aggregate import aggregate, missing_message, read_missing, write_aggregates
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +52,7 @@ def write_fake_run(
     """
     from tree_es.models import build_model
     from tree_es.policy import Adapter, make_env
-    from tree_es.records import LOG_COLUMNS, model_record, write_csv, write_json
+    from tree_es.records import LOG_COLUMNS, csv_text, json_text, model_record, write_run_folder
 
     config = TrainConfig(env=env, env_kwargs=env_kwargs or {}, model=model, leaf=leaf, seed=seed, **config_kw)
     folder = Path(folder)
@@ -81,9 +82,7 @@ def write_fake_run(
                 "nonfinite": 0,
             }
         )
-    write_csv(folder / "log.csv", LOG_COLUMNS, rows)
-    write_csv(
-        folder / "eval.csv",
+    eval_text = csv_text(
         ["episode", "seed", "return", "length"],
         [{"episode": i, "seed": 1000 + i, "return": r, "length": 500} for i, r in enumerate(test)],
     )
@@ -95,7 +94,7 @@ def write_fake_run(
         model, adapter.n_inputs, adapter.n_outputs, np.random.default_rng(seed), leaf=leaf, init_depth=depth
     )
     visits = [7] * built.n_nodes if model != "mlp" else None
-    write_json(folder / "tree.json", model_record(built, env, env_kwargs or {}, adapter, visits))
+    tree_text = json_text(model_record(built, env, env_kwargs or {}, adapter, visits))
     record = {
         "config": config.to_dict(),
         "seed": seed,
@@ -124,8 +123,8 @@ def write_fake_run(
         "nonfinite": 0,
         "stop_reason": "max_env_steps",
     }
-    write_json(folder / "run.json", record)
-    return record
+    files = {"log.csv": csv_text(LOG_COLUMNS, rows), "tree.json": tree_text, "eval.csv": eval_text}
+    return write_run_folder(folder, files, record)
 
 
 def _expected(root: Path, *runs: tuple[str, int]) -> list[dict]:
@@ -185,7 +184,7 @@ def test_missing_runs_are_listed_with_their_reason(two_runs, tmp_path):
     reasons = list(missing["reason"])
     assert reasons[0] == "incomplete: no tree.json, eval.csv, run.json"
     assert reasons[1] == "no run folder"
-    assert reasons[2].startswith("unreadable run.json")
+    assert reasons[2].startswith(f"{root / 'c' / 'seed0' / 'run.json'}: not valid JSON")
     assert missing_message(missing, 5) == (
         "3 of 5 runs are missing (a/seed2, b/seed0, c/seed0); see results/missing.csv"
     )
@@ -213,6 +212,7 @@ def test_no_runs_gives_empty_frames_with_columns(tmp_path):
 def test_a_run_json_without_its_label_is_named_in_missing(tmp_path):
     record = write_fake_run(tmp_path / "r", seed=0)
     del record["label"]
+    record["digest"] = record_digest(record)
     (tmp_path / "r" / "run.json").write_text(json.dumps(record))
     summary, _, missing = aggregate([{"experiment": "e", "seed": 0, "path": str(tmp_path / "r")}])
     assert summary.empty and missing["reason"].tolist() == ["run.json has no label"]

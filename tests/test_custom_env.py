@@ -52,7 +52,9 @@ def test_a_dict_observation_env_trains_through_flatten_observation(
     record = json.loads((out / "run.json").read_text())
     assert record["config"]["wrappers"] == ["FlattenObservation"] and record["solved"] is True
     capsys.readouterr()
-    assert main(["evaluate", str(out / "tree.json"), "--episodes", "5"]) == 0
+    assert main(["evaluate", str(out / "tree.json"), "--episodes", "5"]) == 2  # the file's module: not allowed
+    assert "pass --allow-import corridor" in capsys.readouterr().err
+    assert main(["evaluate", str(out / "tree.json"), "--episodes", "5", "--allow-import", "corridor"]) == 0
     assert "corridor:Corridor-v0: mean" in capsys.readouterr().out
 
 
@@ -73,7 +75,7 @@ def test_module_ids_and_wrappers_in_a_table(tmp_path: Path) -> None:
         "badname\tcorridor:Corridor-v0\t\tFlatten\ttree\t1\n"
     )
     with pytest.raises(ConfigError) as err:
-        load_experiments(path)
+        load_experiments(path, allow_import=["corridor", "nosuchmodule"])
     lines = str(err.value).splitlines()
     assert len(lines) == 3
     assert lines[0].startswith(
@@ -89,7 +91,9 @@ def test_module_ids_and_wrappers_in_a_table(tmp_path: Path) -> None:
         "expected names from FlattenObservation"
     )
     path.write_text("\n".join(path.read_text().splitlines()[:2]) + "\n")
-    (row,) = load_experiments(path)
+    with pytest.raises(ConfigError, match=r"allow_import: \[corridor\]"):
+        load_experiments(path)  # the module is not allowed
+    (row,) = load_experiments(path, allow_import=["corridor"])
     assert row.config.wrappers == ("FlattenObservation",) and row.config.env_kwargs == {"dict_obs": True}
 
 

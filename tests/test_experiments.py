@@ -11,6 +11,7 @@ import pytest
 
 from tree_es.config import ConfigError, TrainConfig
 from tree_es.experiments import FIRST_SEED, generated_files, load_experiments, stale_runs
+from tree_es.records import record_digest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -111,7 +112,11 @@ def test_a_stale_generated_file_is_reported(tmp_path, monkeypatch):
 def _record(folder: Path, config: TrainConfig | dict) -> None:
     folder.mkdir(parents=True)
     data = config.to_dict() if isinstance(config, TrainConfig) else config
-    (folder / "run.json").write_text(json.dumps({"config": data, "test_mean": 1.0}))
+    _signed(folder, {"config": data, "test_mean": 1.0})
+
+
+def _signed(folder: Path, record: dict) -> None:
+    (folder / "run.json").write_text(json.dumps({**record, "digest": record_digest(record)}))
 
 
 def test_stale_runs_names_each_run_whose_recorded_config_is_not_its_rows(tmp_path):
@@ -127,11 +132,17 @@ def test_stale_runs_names_each_run_whose_recorded_config_is_not_its_rows(tmp_pat
     assert stale_runs([row], runs_dir) == [
         f"{runs_dir}/a/seed101/run.json: trained with episodes 3 (row: {TrainConfig().episodes}), popsize 6 (row: 8); "
         + where,
-        f"{runs_dir}/a/seed102/run.json: no config recorded (not a run.json of tree-es); {where}",
+        f"{runs_dir}/a/seed102/run.json: not a run record (a JSON object); rerun training for this folder; {where}",
     ]
+    edited = json.loads((runs_dir / "a/seed100/run.json").read_text())
+    (runs_dir / "a/seed100/run.json").write_text(json.dumps({**edited, "test_mean": 9999}))
+    assert stale_runs([row], runs_dir)[0] == (
+        f"{runs_dir}/a/seed100/run.json: its fields do not match its digest (edited after the run?); rerun "
+        f"training for this folder; {where}"
+    )
     fields = row.run_config(100).to_dict()
     del fields["wrappers"]  # a run.json from before a field existed does not have its setting
-    (runs_dir / "a/seed100/run.json").write_text(json.dumps({"config": fields}))
+    _signed(runs_dir / "a/seed100", {"config": fields})
     assert (
         stale_runs([row], runs_dir)[0]
         == f"{runs_dir}/a/seed100/run.json: trained with wrappers None (row: []); {where}"

@@ -13,7 +13,7 @@ from tree_es.fitness import Evaluator, episode_seeds
 from tree_es.functions import Constant, Linear
 from tree_es.models import MLPModel, TreeModel
 from tree_es.policy import Adapter, make_env
-from tree_es.records import model_record, write_json
+from tree_es.records import model_record, record_digest, write_json
 from tree_es.study import interpret as it
 from tree_es.tree import Node, Tree
 
@@ -177,7 +177,8 @@ def test_run_folder_reading_and_switch_table(tmp_path):
     pd.DataFrame({"episode": [0, 1], "seed": SEEDS[:2], "return": [500.0, 500.0], "length": [500, 500]}).to_csv(
         run / "eval.csv", index=False
     )
-    (run / "run.json").write_text(json.dumps({"seed": 0, "config": {"nsteps": 100}}))
+    record = {"seed": 0, "config": {"nsteps": 100}}
+    (run / "run.json").write_text(json.dumps({**record, "digest": record_digest(record)}))
     assert it.eval_seeds(run) == SEEDS[:2]
     frames = it.interpret_run(run, tmp_path / "out", n_episodes=1)
     assert (tmp_path / "out" / "rules.csv").is_file() and frames["episodes"]["length"].tolist() == [100]
@@ -315,7 +316,8 @@ def test_write_switches_replays_the_main_runs_only(tmp_path):
     pd.DataFrame({"episode": [0], "seed": SEEDS[:1], "return": [100.0], "length": [100]}).to_csv(
         run / "eval.csv", index=False
     )
-    (run / "run.json").write_text(json.dumps({"seed": 0, "config": {"nsteps": 100}}))
+    record = {"seed": 0, "config": {"nsteps": 100}}
+    (run / "run.json").write_text(json.dumps({**record, "digest": record_digest(record)}))
     common = {
         "env": ENV,
         "env_kwargs": "{}",

@@ -600,6 +600,7 @@ def test_popsize_zero_is_named_apart_from_the_numbers():
 
 
 def test_the_setup_names_the_machines_the_runs_trained_on(tmp_path):
+    from tree_es.records import record_digest
     from tree_es.study.paper.data import runs_setup
 
     paths = []
@@ -610,7 +611,7 @@ def test_the_setup_names_the_machines_the_runs_trained_on(tmp_path):
             "machine": {"host": f"node{i}", "cpu": cpu, "cores": 8, "memory_gib": 31.6, "os": "Linux 6"},
             "versions": {"python": py, "numpy": "2.4.6", "gymnasium": "1.4.0", "cma": "4.6.0", "tree-es": "0.1.0"},
         }
-        (folder / "run.json").write_text(json.dumps(record))
+        (folder / "run.json").write_text(json.dumps({**record, "digest": record_digest(record)}))
         paths.append(str(folder))
     hardware, software = runs_setup(pd.DataFrame({"path": paths}))
     assert hardware == {

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Iterator
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -11,8 +13,11 @@ import pytest
 
 from tree_es.config import ConfigError
 from tree_es.policy import (
+    ALLOW_ENV,
     Adapter,
     SpaceError,
+    allow_import,
+    allowing,
     check_env_id,
     check_env_kwargs,
     env_spec_info,
@@ -117,14 +122,38 @@ def open_env() -> Iterator[str]:
     ],
 )
 def test_check_env_id_messages(env_id: object, message: str) -> None:
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError) as err, allowing(["json", "no_such_module_xyz"]):
         check_env_id(env_id)  # type: ignore[arg-type]
     assert str(err.value) == message
 
 
 def test_check_env_id_imports_the_module_first(open_env: str) -> None:
-    assert check_env_id("json:CartPole-v1").id == "CartPole-v1"
+    with allowing(["json"]):
+        assert check_env_id("json:CartPole-v1").id == "CartPole-v1"
     assert check_env_id(open_env).entry_point is _OpenEnv
+
+
+def test_a_module_is_imported_only_when_allowed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An env id names data: its module is imported only if allowed, and a module that exits
+    while it is imported is an error, not a silent exit."""
+    (tmp_path / "marker_env.py").write_text("import pathlib\npathlib.Path('imported').write_text('x')\n")
+    (tmp_path / "exit_env.py").write_text("import sys\nsys.exit(0)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(ALLOW_ENV, raising=False)
+    with pytest.raises(ConfigError, match="pass --allow-import marker_env"):
+        check_env_id("marker_env:CartPole-v1")
+    assert not (tmp_path / "imported").exists()
+    with allowing(["marker_env"]):
+        assert check_env_id("marker_env:CartPole-v1").id == "CartPole-v1"
+    assert (tmp_path / "imported").exists() and ALLOW_ENV not in os.environ
+    with (
+        pytest.raises(ConfigError, match=r"cannot import module 'exit_env' .*\(SystemExit: 0\)"),
+        allowing(["exit_env"]),
+    ):
+        check_env_id("exit_env:CartPole-v1")
+    with pytest.raises(ConfigError, match="not a module name"):
+        allow_import(["os; rm"])
 
 
 @pytest.mark.parametrize(

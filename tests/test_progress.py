@@ -18,7 +18,7 @@ import pytest
 from tree_es.cli import main
 from tree_es.config import TrainConfig
 from tree_es.progress import PROGRESS_FILE, RunProgress, budget_fraction, format_duration, seconds_left
-from tree_es.records import LOG_COLUMNS, write_csv
+from tree_es.records import LOG_COLUMNS, write_csv, write_run_folder
 from tree_es.search import train
 from tree_es.status import collect, format_status
 
@@ -153,19 +153,18 @@ def test_status_lists_running_finished_and_stopped_runs(tmp_path: Path, capsys: 
     write_progress(runs / "a" / "seed2", host="node-7", updated=time.time() - 3600)  # silent for an hour
     write_progress(runs / "a" / "seed3", status="interrupted")
     done = runs / "b" / "seed0"
-    done.mkdir(parents=True)
-    (done / "run.json").write_text(
-        json.dumps(
-            {
-                "config": {"max_env_steps": 1000, "max_generations": 0},
-                "generations": 9,
-                "env_steps": 1010,
-                "wall_s": 20.2,
-                "incumbent_val": 30.0,
-                "test_mean": 28.25,
-                "machine": {"host": "node-3"},
-            }
-        )
+    write_run_folder(
+        done,
+        {"log.csv": "generation\n", "tree.json": "{}\n", "eval.csv": "episode\n"},
+        {
+            "config": {"max_env_steps": 1000, "max_generations": 0},
+            "generations": 9,
+            "env_steps": 1010,
+            "wall_s": 20.2,
+            "incumbent_val": 30.0,
+            "test_mean": 28.25,
+            "machine": {"host": "node-3"},
+        },
     )
     (tmp_path / "results" / "checkpoints").mkdir()
     states = {s.run: s.state for s in collect([tmp_path / "results"])}

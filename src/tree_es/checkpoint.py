@@ -123,18 +123,20 @@ def save_checkpoint(path: Path, config: TrainConfig, state: Any) -> None:
 
 def read_header(path: Path) -> tuple[dict[str, Any], bytes]:
     """The checkpoint's JSON header and its (unverified, never unpickled) payload bytes."""
+    from .safeio import CHECKPOINT_BYTES, ReadError, read_bytes
+
     path = Path(path)
     fresh = f"move {path} away (or pass --fresh) to start over"
     try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise CheckpointMismatch(f"checkpoint {path} is unreadable ({err.strerror}); {fresh}") from None
+        data = read_bytes(path, CHECKPOINT_BYTES, "checkpoint")
+    except ReadError as err:
+        raise CheckpointMismatch(f"checkpoint {err}; {fresh}") from None
     if not data.startswith(MAGIC):
         raise CheckpointMismatch(f"{path} is not a tree-es checkpoint (of this format); {fresh}")
     line, _, payload = data[len(MAGIC) :].partition(b"\n")
     try:
         header = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (ValueError, RecursionError):  # bad JSON or UTF-8, an integer of too many digits
         header = None
     if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("length") != len(payload):
         raise CheckpointMismatch(f"checkpoint {path} is damaged (bad header or truncated); {fresh}")

@@ -320,8 +320,12 @@ def _status(args: argparse.Namespace) -> int:
     missing = [str(p) for p in args.paths if not p.is_dir()]
     if missing:
         raise ConfigError(f"no such folder: {', '.join(missing)}")
-    print(printable_lines(format_status(collect(args.paths))))
-    return 0
+    rows = collect(args.paths)
+    print(printable_lines(format_status(rows)))
+    problems = [r.problem for r in rows if r.problem]
+    for problem in problems:  # one line per folder that is not shown
+        print(f"tree-es status: error: {one_line(problem)}", file=sys.stderr)
+    return EXIT_USAGE if problems else 0
 
 
 def _compare(args: argparse.Namespace) -> int:

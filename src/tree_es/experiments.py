@@ -21,6 +21,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import re
 import sys
 from collections.abc import Callable, Iterable
@@ -342,19 +343,26 @@ def stale_runs(experiments: list[Experiment], runs_dir: str | Path = "results/ru
     """The run folders of these rows whose run.json records another config than the row gives
     now, one line each naming the folder, every differing key (recorded and row values) and the
     row. Shipped runs are reported, never retrained, so a row edited after its runs were
-    trained would otherwise be reported with settings its runs did not have."""
+    trained would otherwise be reported with settings its runs did not have. A run.json that
+    fails its digests (`records.read_run_record`) is named with its problem."""
+    from .records import read_run_record
+    from .tree import TreeFormatError
+
     out = []
     for e in experiments:
         for name, seed in e.runs():
             path = Path(runs_dir) / name / f"seed{seed}" / "run.json"
-            if not path.exists():
+            if not os.path.lexists(path):
                 continue
             row = f"{e.source}, line {e.line} (experiment {e.name!r})"
             try:
-                recorded = json.loads(path.read_text())["config"]
+                recorded = (read_run_record(path.parent) or {})["config"]
                 config = e.run_config(seed)
                 differ = config.differs_from(recorded)
-            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            except TreeFormatError as err:
+                out.append(f"{err}; {row}")
+                continue
+            except (ValueError, KeyError, TypeError, AttributeError):
                 out.append(f"{path}: no config recorded (not a run.json of tree-es); {row}")
                 continue
             if differ:

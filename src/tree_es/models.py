@@ -237,8 +237,11 @@ def model_from_dict(data: dict[str, Any]) -> TreeModel | MLPModel:
     if kind == "mlp":
         try:
             sizes = tuple(int(s) for s in data["sizes"])
-            model = MLPModel(sizes)
-            model.set_weights(np.asarray(data["weights"], dtype=np.float64))
+            weights = np.asarray(data["weights"], dtype=np.float64).reshape(-1)
+            layout = MLPLayout(sizes)
+            if layout.n_weights != weights.shape[0]:  # checked before the sizes allocate anything
+                raise ValueError(f"mlp has {layout.n_weights} weights, got {weights.shape[0]}")
+            model = MLPModel(sizes, weights)
         except (KeyError, TypeError, ValueError) as err:
             raise TreeFormatError(f"mlp: {err}") from None
         return model

@@ -6,11 +6,13 @@ position. Nothing asks a scheduler, so the same command works for local jobs and
 SLURM jobs writing to a shared file system. A run whose process is gone (same host) or
 that has not reported for much longer than its generations take is shown as `stalled`;
 `interrupted` and `failed` runs recorded so themselves (rerun the same command to resume).
+A folder whose files cannot be trusted (run.json failing its digests,
+`records.read_run_record`; a progress.json that is not what progress.py writes) is shown as
+`unreadable` with its problem, never with its numbers.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import platform
@@ -22,6 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from .progress import PROGRESS_FILE, STATE_EVERY, budget_fraction, format_duration, seconds_left
+from .records import LISTED_FILES, read_run_record
+from .safeio import PROGRESS_BYTES, ReadError, load_json, printable
+from .tree import TreeFormatError
 
 #: a running run is `stalled` after this many seconds without news, or 5 generations' time if longer
 STALE_AFTER = 120.0
@@ -43,14 +48,29 @@ class RunStatus:
     wall_s: float | None = None
     eta_s: float | None = None
     host: str | None = None
+    problem: str | None = None  # why an unreadable folder is not shown
 
 
-def _read(path: Path) -> dict[str, Any] | None:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return data if isinstance(data, dict) else None
+def _read_progress(path: Path) -> dict[str, Any]:
+    """progress.json as progress.py writes it: a JSON object whose `config` is an object;
+    ReadError otherwise."""
+    data = load_json(path, PROGRESS_BYTES, "progress.json", follow=False)
+    if not isinstance(data, dict) or not isinstance(data.get("config", {}), dict):
+        raise ReadError(f"{path}: not a progress file of tree-es (a JSON object with a config object)")
+    return data
+
+
+def _int(x: Any) -> int | None:
+    return x if isinstance(x, int) and not isinstance(x, bool) else None
+
+
+def _real(x: Any) -> float | None:
+    ok = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    return float(x) if ok else None
+
+
+def _text(x: Any) -> str | None:
+    return x if isinstance(x, str) else None
 
 
 def _alive(pid: Any) -> bool:
@@ -71,54 +91,71 @@ def run_status(folder: Path, name: str, now: float | None = None) -> RunStatus |
     run_path, progress_path = folder / "run.json", folder / PROGRESS_FILE
     has_run, has_progress = run_path.exists(), progress_path.exists()
     if has_run and (not has_progress or run_path.stat().st_mtime >= progress_path.stat().st_mtime):
-        rec = _read(run_path)
-        if rec is None:
-            return RunStatus(name, "unreadable")
-        cfg = rec.get("config") or {}
+        try:
+            rec = read_run_record(folder, LISTED_FILES) or {}
+        except TreeFormatError as err:
+            return RunStatus(name, "unreadable", problem=str(err))
+        cfg: dict[str, Any] = rec["config"] if isinstance(rec.get("config"), dict) else {}
+        generations, steps = _int(rec.get("generations")), _int(rec.get("env_steps"))
         return RunStatus(
             name,
             "done",
-            rec.get("generations"),
-            rec.get("env_steps"),
-            cfg.get("max_env_steps") or None,
-            budget_fraction(cfg, int(rec.get("generations") or 0), int(rec.get("env_steps") or 0)),
-            rec.get("incumbent_val"),
-            rec.get("test_mean"),
-            _speed(rec.get("env_steps"), rec.get("wall_s")),
-            rec.get("wall_s"),
+            generations,
+            steps,
+            _int(cfg.get("max_env_steps")) or None,
+            _fraction(cfg, generations or 0, steps or 0),
+            _real(rec.get("incumbent_val")),
+            _real(rec.get("test_mean")),
+            _speed(steps, _real(rec.get("wall_s"))),
+            _real(rec.get("wall_s")),
             0.0,
-            (rec.get("machine") or {}).get("host"),
+            _text(rec["machine"].get("host")) if isinstance(rec.get("machine"), dict) else None,
         )
     if not has_progress:
         return None
-    p = _read(progress_path)
-    if p is None:
-        return RunStatus(name, "unreadable")
+    try:
+        p = _read_progress(progress_path)
+    except ReadError as err:
+        return RunStatus(name, "unreadable", problem=str(err))
     cfg = p.get("config") or {}
-    generation, steps, wall = p.get("generation"), p.get("env_steps"), p.get("wall_s")
-    fraction = None if generation is None else budget_fraction(cfg, int(generation), int(steps or 0))
-    state = str(p.get("status", "running"))
+    generation, steps, wall = _int(p.get("generation")), _int(p.get("env_steps")), _real(p.get("wall_s"))
+    fraction = None if generation is None else _fraction(cfg, generation, steps or 0)
+    state = _text(p.get("status")) or "running"
+    if state not in STATES:
+        return RunStatus(name, "unreadable", problem=f"{progress_path}: unknown status {printable(state)!r}")
     if state == "running":
-        per_generation = wall / generation if generation and isinstance(wall, (int, float)) else 0.0
-        silent = now - float(p.get("updated", 0)) > max(STALE_AFTER, 5 * per_generation, 3 * STATE_EVERY)
+        per_generation = wall / generation if generation and wall is not None else 0.0
+        silent = now - (_real(p.get("updated")) or 0.0) > max(STALE_AFTER, 5 * per_generation, 3 * STATE_EVERY)
         gone = p.get("host") == platform.node() and not _alive(p.get("pid"))
         if silent or gone:
             state = "stalled"
-    eta = seconds_left(fraction, float(wall)) if state == "running" and wall is not None else None
+    eta = seconds_left(fraction, wall) if state == "running" and wall is not None else None
     return RunStatus(
         name,
         state,
         generation,
         steps,
-        cfg.get("max_env_steps") or None,
+        _int(cfg.get("max_env_steps")) or None,
         fraction,
-        p.get("incumbent_val"),
+        _real(p.get("incumbent_val")),
         None,
         _speed(steps, wall),
         wall,
         eta,
-        p.get("host"),
+        _text(p.get("host")),
     )
+
+
+#: the states a progress.json may record (progress.py)
+STATES = ("running", "interrupted", "failed", "done")
+
+
+def _fraction(cfg: dict[str, Any], generation: int, steps: int) -> float | None:
+    """`budget_fraction` of a recorded config, None when its budget entries are not numbers."""
+    limits = {k: cfg.get(k) for k in ("max_env_steps", "max_generations")}
+    if any(v is not None and (_int(v) is None or v < 0) for v in limits.values()):
+        return None
+    return budget_fraction(limits, generation, steps)
 
 
 def collect(roots: Iterable[Path]) -> list[RunStatus]:

@@ -9,12 +9,28 @@ from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 from tree_es.config import ConfigError
 from tree_es.experiments import env_display, load_experiments, runs, stale_runs
+from tree_es.policy import allow_import
+from tree_es.safeio import load_yaml
 from tree_es.validate import check_under
 from tree_es.study.codehash import code_hash
 from tree_es.study.figures import env_runs, figure_stems
 from tree_es.study.tables import TABLES, growth_slugs
 
+# The config files read again as data before the schema walks them: bounded, regular files,
+# YAML without aliases (an alias bomb would make the validation below spin).
+try:
+    for _configfile in workflow.configfiles:
+        load_yaml(_configfile)
+except ConfigError as err:
+    raise WorkflowError(str(err)) from None
+
 validate(config, "../schemas/config.schema.yaml")
+
+# The modules the tables' module:Env-v0 ids may import, here and in every job this starts.
+try:
+    allow_import(config["allow_import"])
+except ConfigError as err:
+    raise WorkflowError(str(err)) from None
 
 # The generated row schema (from TrainConfig; python -m tree_es.experiments), an input of the
 # rules that read the table, relative to the working directory so they see the same path.

@@ -25,6 +25,17 @@ properties:
       run folders under results/runs/ are read where they exist (as with partial, for these
       tables only), and their environments get sections like the main table's; missing runs
       are named in the chapter. Experiment names must differ from the main table's
+  allow_import:
+    type: array
+    items:
+      type: string
+      pattern: "^[A-Za-z_][A-Za-z0-9_]*([.][A-Za-z_][A-Za-z0-9_]*)*$"
+    default: []
+    description: >
+      modules that rows of the tables may import through an env id `module:Env-v0` (the module
+      registers the env). A table names data, not code: a row naming a module not listed here is
+      refused before any job and nothing is imported; list a module only if you trust its code.
+      Registered Gymnasium ids need nothing here
   sanity_checks:
     type: array
     items:

@@ -14,7 +14,10 @@ properties:
   experiment:
     type: string
     minLength: 1
+    maxLength: 200
     pattern: ^[A-Za-z0-9][A-Za-z0-9_.-]*$
+    not:
+      pattern: /|\.\.
     description: unique name of the row; the run folders are results/runs/{experiment}/seed{seed}
   seeds:
     type: integer

@@ -11,7 +11,9 @@ docs/architecture.md) that an experiments table expects and returns three frames
 - curves: every generation of every run (log.csv) with the run's identity columns, and the
   validation steps spent by its end (`val_env_steps`) with the training plus validation total
   (`train_val_env_steps`, the budget figures' x; tree_es.study.budget derives both);
-- missing: the expected runs without a complete, readable run folder, and why.
+- missing: the expected runs without a complete, readable run folder, and why: a folder whose
+  digests do not check (`tree_es.records.read_run_record`: run.json's own, and those of the
+  files it lists) is named there and never reported; the same folder expected twice is an error.
 
 Figures and tables read only these files, never the run folders. They group runs by model
 label, or by experiment where several experiments of an environment share a label (a sweep):
@@ -26,8 +28,10 @@ comparison (figures, results, verdicts, the across-environment reading, the best
 
 from __future__ import annotations
 
+import io
 import json
 import math
+import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -35,6 +39,9 @@ from typing import Any
 import pandas as pd
 
 from ..experiments import env_slug
+from ..records import LISTED_FILES, read_run_record
+from ..safeio import RUN_FILE_BYTES, ReadError, read_bytes
+from ..tree import TreeFormatError
 from . import budget, style
 
 RUN_FILES = ("log.csv", "tree.json", "eval.csv", "run.json")
@@ -95,26 +102,37 @@ def read_run(folder: str | Path, experiment: str, role: str = MAIN_ROLE) -> tupl
     if absent:
         raise RunError(f"incomplete: no {', '.join(absent)}")
     try:
-        record = json.loads((folder / "run.json").read_text())
-    except json.JSONDecodeError as err:
-        raise RunError(f"unreadable run.json: {err.msg} at line {err.lineno}") from None
-    try:
-        log = pd.read_csv(folder / "log.csv")
-    except (pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        record = read_run_record(folder, LISTED_FILES) or {}
+        log = pd.read_csv(io.BytesIO(read_bytes(folder / "log.csv", RUN_FILE_BYTES, "log.csv", follow=False)))
+    except (TreeFormatError, ReadError) as err:
+        raise RunError(str(err)) from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise RunError(f"unreadable log.csv: {err}") from None
+    try:
+        return _summary_row(folder, experiment, role, record, log)
+    except RunError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        raise RunError(f"run.json or log.csv is malformed ({type(err).__name__}: {err})") from None
+
+
+def _summary_row(
+    folder: Path, experiment: str, role: str, record: dict[str, Any], log: pd.DataFrame
+) -> tuple[dict[str, Any], pd.DataFrame]:
     config = record.get("config")
     if not isinstance(config, dict) or "env" not in config:
         raise RunError("run.json has no config")
     if not record.get("label"):
         raise RunError("run.json has no label")
     env_kwargs = config.get("env_kwargs") or {}
+    seed: Any = record.get("seed", config.get("seed", 0))
     row: dict[str, Any] = {
         "experiment": experiment,
         "env": config["env"],
         "env_kwargs": json.dumps(env_kwargs, sort_keys=True),
         "slug": env_slug(config["env"], env_kwargs),
         "label": record["label"],
-        "seed": int(record.get("seed", config.get("seed", 0))),
+        "seed": int(seed),
         "role": role,
     }
     for key, value in config.items():
@@ -168,6 +186,13 @@ def aggregate(expected: Iterable[Mapping[str, Any]]) -> tuple[pd.DataFrame, pd.D
     optionally `slug` and `label` (used in missing.csv when the run has no readable run.json)
     and `role` (the row's role, default model).
     """
+    expected = list(expected)
+    seen: dict[str, str] = {}
+    for run in expected:
+        where = os.path.realpath(run["path"])
+        if where in seen:
+            raise RunError(f"{run['path']}: the same run folder as {seen[where]}, given twice; give each run once")
+        seen[where] = str(run["path"])
     rows, logs, missing = [], [], []
     for run in expected:
         try:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from tree_es.fitness import episode_seeds
-from tree_es.records import Agent, load_model
+from tree_es.records import Agent, load_model, read_run_record
 from tree_es.tree import Node, Tree, prune_unvisited
 
 HANGING_TOL = 0.3
@@ -82,15 +82,13 @@ def hanging_seed(env_id: str, env_kwargs: dict | None, seeds: Iterable[int], tol
 
 def _candidate_seeds(tree_json: Path, n: int = 1000) -> list[int]:
     """The run's test seeds: eval.csv's first, then more of the same stream."""
-    import json
-
     import pandas as pd
 
     run = tree_json.parent
     seeds: list[int] = []
     if (run / "eval.csv").is_file():
         seeds = pd.read_csv(run / "eval.csv")["seed"].astype(np.int64).tolist()
-    run_seed = json.loads((run / "run.json").read_text())["seed"] if (run / "run.json").is_file() else 0
+    run_seed = (read_run_record(run) or {}).get("seed", 0)
     more = [int(s) for s in episode_seeds(int(run_seed), "test", 0, n)]
     return list(dict.fromkeys(seeds + more))
 
@@ -357,8 +355,6 @@ def animate_run(run: str | Path, out_gif: str | Path, **kwargs: Any) -> TreeAnim
     run = Path(run)
     nsteps = None
     if (run / "run.json").is_file():
-        import json
-
-        nsteps = int(json.loads((run / "run.json").read_text()).get("config", {}).get("nsteps", 0)) or None
+        nsteps = int(((read_run_record(run) or {}).get("config") or {}).get("nsteps", 0)) or None
     kwargs.setdefault("max_steps", nsteps)
     return animate_tree_rollout(run / "tree.json", out_gif, **kwargs)

@@ -4,7 +4,9 @@ folders, made with or without Snakemake (thesis ch. 3's figures for runs of one'
 Each folder is read as the pipeline reads it (tree_es.study.aggregate.read_run); runs are
 grouped by model label, or by experiment where several experiments share a label. A run's
 experiment is its folder's parent name when the folder is ``seed<N>`` (the pipeline's
-``results/runs/{experiment}/seed{N}``), else the folder's own name.
+``results/runs/{experiment}/seed{N}``), else the folder's own name. Every folder given must
+be a complete run folder whose digests check (`tree_es.records.read_run_record`), and given
+once: otherwise nothing is reported, and the error names each folder that failed.
 """
 
 from __future__ import annotations
@@ -51,9 +53,11 @@ def compare_runs(
 ) -> tuple[str, list[Path]]:
     """The Markdown results table of the runs and the figures written (curves and scores per env)."""
     summary, curves, missing = aggregate(expected_runs(folders))
-    if summary.empty:
+    if not missing.empty:
         reasons = "; ".join(f"{p}: {r}" for p, r in zip(missing["path"], missing["reason"]))
-        raise ValueError(f"no readable run folder among the {len(folders)} given ({reasons})")
+        raise ValueError(
+            f"{len(missing)} of the {len(folders)} folders given are not run folders to report ({reasons})"
+        )
     options = options or FigureOptions()
     data = FigureData(summary, missing, curves)
     written = []

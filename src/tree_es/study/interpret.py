@@ -23,7 +23,6 @@ Leaves are numbered by their pre-order index in the saved model, as in `tree.jso
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -34,7 +33,7 @@ import pandas as pd
 
 from tree_es.export import equation, leaf_text
 from tree_es.fitness import episode_seeds
-from tree_es.records import Agent, load_model
+from tree_es.records import Agent, load_model, read_run_record
 from tree_es.tree import Node, Tree, prune_unvisited
 
 BALANCE_ANGLE = math.pi / 4
@@ -113,15 +112,15 @@ def eval_seeds(run: str | Path, n: int | None = None) -> list[int]:
     if (run / "eval.csv").is_file():
         seeds = pd.read_csv(run / "eval.csv")["seed"].astype(np.int64).tolist()
         return seeds if n is None else seeds[:n]
-    record = json.loads((run / "run.json").read_text())
+    record = read_run_record(run) or {}
     count = n if n is not None else int(record.get("config", {}).get("test_episodes", 10))
     return [int(s) for s in episode_seeds(int(record["seed"]), "test", 0, count)]
 
 
 def _max_steps(run: Path) -> int | None:
     try:
-        nsteps = int(json.loads((run / "run.json").read_text()).get("config", {}).get("nsteps", 0))
-    except (FileNotFoundError, ValueError, TypeError):
+        nsteps = int(((read_run_record(run) or {}).get("config") or {}).get("nsteps", 0))
+    except (ValueError, TypeError, AttributeError):  # TreeFormatError is a ValueError
         return None
     return nsteps or None
 

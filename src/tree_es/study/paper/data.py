@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from ...experiments import env_display, env_slug
-from ...records import setup_summary, versions
+from ...records import read_run_record, setup_summary, versions
 from .. import style
 from ..latex import MISSING, env_macro, isnan, label_macro, parse_kwargs
 
@@ -147,9 +147,9 @@ def runs_setup(frame: pd.DataFrame) -> tuple[dict[str, str], dict[str, str]] | N
     paths = frame["path"].dropna() if "path" in frame.columns else pd.Series(dtype=str)
     records = []
     for folder in paths:
-        run_json = Path(str(folder)) / "run.json"
-        if run_json.exists():
-            records.append(json.loads(run_json.read_text()))
+        record = read_run_record(Path(str(folder)))
+        if record is not None:
+            records.append(record)
     setup = setup_summary(records)
     if not setup["machines"]:
         return None
