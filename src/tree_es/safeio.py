@@ -53,6 +53,10 @@ _KINDS = (
 )
 
 
+def _a(what: str) -> str:
+    return ("an " if what[:1] in "aeiou" else "a ") + what
+
+
 def _kind(mode: int) -> str:
     return next((name for test, name in _KINDS if test(mode)), "not a regular file")
 
@@ -69,20 +73,20 @@ def read_bytes(path: str | Path, limit: int, what: str = "file", follow: bool = 
     try:
         before = os.stat(path, follow_symlinks=follow)
         if not stat.S_ISREG(before.st_mode):
-            raise ReadError(f"{path}: {_kind(before.st_mode)}, not a regular file; expected a {what}")
+            raise ReadError(f"{path}: {_kind(before.st_mode)}, not a regular file; expected {_a(what)}")
         fd = os.open(path, flags)
     except FileNotFoundError:
-        raise ReadError(f"{path}: no such file; expected a {what}") from None
+        raise ReadError(f"{path}: no such file; expected {_a(what)}") from None
     except OSError as err:
         if not follow and err.errno == errno.ELOOP:  # the last component is a symbolic link
-            raise ReadError(f"{path}: a symbolic link, not a regular file; expected a {what}") from None
+            raise ReadError(f"{path}: a symbolic link, not a regular file; expected {_a(what)}") from None
         raise ReadError(f"{path}: cannot read it ({err.strerror})") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):  # replaced between the stat and the open
-            raise ReadError(f"{path}: {_kind(st.st_mode)}, not a regular file; expected a {what}")
+            raise ReadError(f"{path}: {_kind(st.st_mode)}, not a regular file; expected {_a(what)}")
         if st.st_size > limit:
-            raise ReadError(f"{path}: {st.st_size:,} bytes, more than a {what} may have ({limit:,})")
+            raise ReadError(f"{path}: {st.st_size:,} bytes, more than {_a(what)} may have ({limit:,})")
         chunks, size = [], 0
         while size <= limit:
             chunk = os.read(fd, min(2**20, limit + 1 - size))
@@ -91,7 +95,7 @@ def read_bytes(path: str | Path, limit: int, what: str = "file", follow: bool = 
             chunks.append(chunk)
             size += len(chunk)
         if size > limit:
-            raise ReadError(f"{path}: more than {limit:,} bytes, more than a {what} may have")
+            raise ReadError(f"{path}: more than {limit:,} bytes, more than {_a(what)} may have")
         return b"".join(chunks)
     except OSError as err:
         raise ReadError(f"{path}: cannot read it ({err.strerror})") from None
@@ -130,9 +134,9 @@ def parse_json(text: str, where: str, what: str = "JSON file") -> Any:
     except json.JSONDecodeError as err:
         raise ReadError(f"{where}: not valid JSON (truncated?): {err.msg} at line {err.lineno}") from None
     except RecursionError:
-        raise ReadError(f"{where}: nested too deeply to be a {what}") from None
+        raise ReadError(f"{where}: nested too deeply to be {_a(what)}") from None
     except ValueError as err:
-        raise ReadError(f"{where}: not a {what}: {_first_line(err)}") from None
+        raise ReadError(f"{where}: not {_a(what)}: {_first_line(err)}") from None
     check_shape(data, where, what)
     return data
 
@@ -151,10 +155,10 @@ def check_shape(data: Any, where: str, what: str = "file", max_nodes: int | None
         value, depth = stack.pop()
         count += 1
         if max_nodes is not None and count > max_nodes:
-            raise ReadError(f"{where}: more than {max_nodes:,} values (YAML aliases expanding?); not a {what}")
+            raise ReadError(f"{where}: more than {max_nodes:,} values (YAML aliases expanding?); not {_a(what)}")
         if isinstance(value, (dict, list, tuple)):
             if depth > MAX_DEPTH:
-                raise ReadError(f"{where}: nested more than {MAX_DEPTH} levels deep; not a {what}")
+                raise ReadError(f"{where}: nested more than {MAX_DEPTH} levels deep; not {_a(what)}")
             items = value.values() if isinstance(value, dict) else value
             stack.extend((v, depth + 1) for v in items)
             if isinstance(value, dict):
@@ -193,7 +197,7 @@ def parse_yaml(text: str, where: str, what: str = "config file") -> Any:
         problem = getattr(err, "problem", None) or _first_line(err)
         raise ReadError(f"{where}: not a YAML {what}: {problem}{at}") from None
     except RecursionError:
-        raise ReadError(f"{where}: nested too deeply to be a {what}") from None
+        raise ReadError(f"{where}: nested too deeply to be {_a(what)}") from None
     check_shape(data, where, what, MAX_YAML_NODES)
     return data
 

@@ -89,8 +89,8 @@ def run_status(folder: Path, name: str, now: float | None = None) -> RunStatus |
     """The status of the run folder `folder` (shown as `name`), or None if it is not one."""
     now = time.time() if now is None else now
     run_path, progress_path = folder / "run.json", folder / PROGRESS_FILE
-    has_run, has_progress = run_path.exists(), progress_path.exists()
-    if has_run and (not has_progress or run_path.stat().st_mtime >= progress_path.stat().st_mtime):
+    has_run, has_progress = os.path.lexists(run_path), os.path.lexists(progress_path)
+    if has_run and (not has_progress or os.lstat(run_path).st_mtime >= os.lstat(progress_path).st_mtime):
         try:
             rec = read_run_record(folder, LISTED_FILES) or {}
         except TreeFormatError as err:
@@ -165,7 +165,7 @@ def collect(roots: Iterable[Path]) -> list[RunStatus]:
     for root in roots:
         root = Path(root)
         for here, dirs, files in os.walk(root):
-            if "run.json" in files or PROGRESS_FILE in files:
+            if {"run.json", PROGRESS_FILE} & {*files, *dirs}:  # a folder in their place is refused too
                 folder = Path(here)
                 name = folder.relative_to(root).as_posix() if folder != root else folder.name
                 status = run_status(folder, name, now)
