@@ -54,15 +54,13 @@ def key_path() -> Path:
 
 def _key(create: bool) -> bytes | None:
     """The HMAC key; created (0600) if `create` and absent, else None when absent."""
+    from .safeio import KEY_BYTES_MAX, read_bytes
+
     path = key_path()
-    try:
-        key = path.read_bytes()
+    if os.path.lexists(path):
+        key = read_bytes(path, KEY_BYTES_MAX, "checkpoint key")
         if len(key) >= KEY_BYTES:
             return key
-    except FileNotFoundError:
-        pass
-    except OSError as err:
-        raise ConfigError(f"checkpoint key {path}: cannot read it ({err.strerror})") from None
     if not create:
         return None
     try:
@@ -74,7 +72,7 @@ def _key(create: bool) -> bytes | None:
         pass
     except OSError as err:
         raise ConfigError(f"checkpoint key {path}: cannot create it ({err.strerror}); set TREE_ES_KEY_FILE") from None
-    return path.read_bytes()
+    return read_bytes(path, KEY_BYTES_MAX, "checkpoint key")
 
 
 def _mac(key: bytes, header: dict[str, Any], payload: bytes) -> str:

@@ -31,6 +31,7 @@ PROGRESS_BYTES = 2**20
 CONFIG_BYTES = 2**20
 TABLE_BYTES = 16 * 2**20
 CHECKPOINT_BYTES = 2 * 2**30
+KEY_BYTES_MAX = 4096  # the checkpoint key (32 random bytes)
 #: digits an integer in a JSON file may have (Python refuses more than 4300 with a ValueError)
 MAX_DIGITS = 100
 #: nesting depth of JSON and YAML data (a tree of depth 90 nests about 190 levels)
