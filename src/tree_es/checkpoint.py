@@ -54,15 +54,13 @@ def key_path() -> Path:
 
 def _key(create: bool) -> bytes | None:
     """The HMAC key; created (0600) if `create` and absent, else None when absent."""
+    from .safeio import KEY_BYTES_MAX, read_bytes
+
     path = key_path()
-    try:
-        key = path.read_bytes()
+    if os.path.lexists(path):
+        key = read_bytes(path, KEY_BYTES_MAX, "checkpoint key")
         if len(key) >= KEY_BYTES:
             return key
-    except FileNotFoundError:
-        pass
-    except OSError as err:
-        raise ConfigError(f"checkpoint key {path}: cannot read it ({err.strerror})") from None
     if not create:
         return None
     try:
@@ -74,7 +72,7 @@ def _key(create: bool) -> bytes | None:
         pass
     except OSError as err:
         raise ConfigError(f"checkpoint key {path}: cannot create it ({err.strerror}); set TREE_ES_KEY_FILE") from None
-    return path.read_bytes()
+    return read_bytes(path, KEY_BYTES_MAX, "checkpoint key")
 
 
 def _mac(key: bytes, header: dict[str, Any], payload: bytes) -> str:
@@ -123,18 +121,20 @@ def save_checkpoint(path: Path, config: TrainConfig, state: Any) -> None:
 
 def read_header(path: Path) -> tuple[dict[str, Any], bytes]:
     """The checkpoint's JSON header and its (unverified, never unpickled) payload bytes."""
+    from .safeio import CHECKPOINT_BYTES, ReadError, read_bytes
+
     path = Path(path)
     fresh = f"move {path} away (or pass --fresh) to start over"
     try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise CheckpointMismatch(f"checkpoint {path} is unreadable ({err.strerror}); {fresh}") from None
+        data = read_bytes(path, CHECKPOINT_BYTES, "checkpoint")
+    except ReadError as err:
+        raise CheckpointMismatch(f"checkpoint {err}; {fresh}") from None
     if not data.startswith(MAGIC):
         raise CheckpointMismatch(f"{path} is not a tree-es checkpoint (of this format); {fresh}")
     line, _, payload = data[len(MAGIC) :].partition(b"\n")
     try:
         header = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (ValueError, RecursionError):  # bad JSON or UTF-8, an integer of too many digits
         header = None
     if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("length") != len(payload):
         raise CheckpointMismatch(f"checkpoint {path} is damaged (bad header or truncated); {fresh}")

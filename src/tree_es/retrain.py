@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from pathlib import Path
 from typing import Any
 
-from .config import TrainConfig
+from .config import ConfigError, TrainConfig
 
 WALL_CLOCK = ("wall_s",)
 """log.csv columns that measure time, not the search."""
@@ -39,9 +38,12 @@ def differences(a: Path, b: Path) -> list[str]:
 
 def retrain(folder: Path, out: Path, progress: bool | float = False) -> tuple[dict[str, Any], list[str]]:
     """Train `folder`'s recorded config into `out`; the new record and the files that differ."""
+    from .records import read_run_record
     from .search import train
 
-    record = json.loads((Path(folder) / "run.json").read_text())
+    record = read_run_record(Path(folder), required=("tree.json", "eval.csv", "log.csv"))
+    if record is None:
+        raise ConfigError(f"{folder}: no run.json; retrain needs a finished run folder")
     config = TrainConfig.from_dict(record["config"], where=f"{folder}/run.json")
     new = train(config, Path(out), workers=int(record.get("workers") or 1), progress=progress)
     return new, differences(Path(folder), Path(out))
