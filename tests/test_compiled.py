@@ -71,3 +71,15 @@ def test_batched_tree_checks_the_weight_count_and_computes_in_float64(tree3: Tre
     ints = np.array([1, 0, 0, 0, 1, 0, 7, 8, 9, 10, 11, 12])  # integer weights, constant leaves
     out = BatchedTree(layout, ints).forward(np.array([[1.0, 1.0]]))
     assert out.dtype == np.float64 and out.tolist() == [[7.0, 8.0]]
+
+
+def test_count_path_adds_one_visit_per_node_on_each_path() -> None:
+    from tree_es.compiled import compile_tree
+    from tree_es.tree import Tree
+
+    tree = Tree.complete(2, 2, 1, "constant", np.random.default_rng(0), 1.0)
+    c = compile_tree(tree)
+    counts = np.zeros((1, 7), dtype=np.int64)
+    c.count_path(np.array([3]), counts)  # leaf 3 = left, right: path 0 -> 1 -> 3
+    c.count_path(np.array([6]), counts)  # leaf 6 = right, right: path 0 -> 4 -> 6
+    np.testing.assert_array_equal(counts, [[2, 1, 0, 1, 1, 0, 1]])

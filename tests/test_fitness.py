@@ -624,7 +624,7 @@ def test_evaluator_shares_rows_with_a_worker_that_keeps_target_rows_live(
     assert ep.lengths.dtype == np.int64 and ep.nonfinite.dtype == bool and ep.counts.dtype == np.int64
     assert len(pool.calls) == 1
     fn, *args = pool.calls[0]
-    assert fn is fit._worker_share and args[3:] == [True, 3, True]  # count, target = ceil(0.75 * 6 / 2), collect
+    assert fn is fit._worker_share and args[3:] == [True, 3, True, None]  # count, target = ceil(0.75 * 6 / 2), collect, shaping
     busy, idle = (worker, ev.runner) if eager else (ev.runner, worker)
     assert len(busy.envs) == 3 and len(idle.envs) == 1  # the process that ran the rows kept 3 live
     ev.close()
@@ -713,3 +713,89 @@ def test_worker_init_builds_the_workers_runner_and_ignores_signals(monkeypatch: 
     assert runner.env_kwargs == {"sutton_barto_reward": True} and runner.nsteps == 7
     assert runner.obs_scaling == "bounds" and runner.wrappers == ("TimeAwareObservation",)
     assert runner.obs_space.shape == (5,) and runner.control is control and fit._WORKER_COUNTER is counter
+
+
+def _lander_population(P: int = 5) -> tuple:
+    from tree_es.compiled import TreeLayout
+    from tree_es.tree import Tree
+
+    rng = np.random.default_rng(11)
+    tree = Tree.complete(2, 8, 4, "constant", rng, 1.0)
+    return TreeLayout.of(tree), tree.get_weights() + rng.normal(size=(P, tree.n_weights))
+
+
+def test_two_workers_equal_one_in_counts_and_observation_sums() -> None:
+    from tree_es.fitness import Evaluator, episode_seeds
+
+    layout, W = _lander_population()
+    seeds = episode_seeds(3, "train", 1, 3)
+    with Evaluator("LunarLander-v3", {}, nsteps=60, workers=1) as one:
+        a = one.episodes(layout, W, seeds, count=True, collect=True)
+    assert a.lengths.max() == 60 and a.lengths.min() < 60  # most episodes end at the step limit
+    with Evaluator("LunarLander-v3", {}, nsteps=60, workers=2) as two:
+        again = two.episodes(layout, W, seeds)  # while the worker starts, this process may run every row
+        two.pool.submit(int).result()  # the worker is up (its initializer has run): rows are shared now
+        b = two.episodes(layout, W, seeds, count=True, collect=True)
+    for name in ("returns", "lengths", "nonfinite", "counts", "obs_sum", "obs_sq"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(again.returns, a.returns)
+    assert a.returns.shape == (5, 3) and a.counts.shape == (5, layout.n_nodes) and a.obs_sum.shape == (15, 8)
+    # the root is visited once per step; every step reaches exactly one leaf
+    np.testing.assert_array_equal(a.counts[:, 0], a.lengths.sum(1))
+    leaves = [i for i, left in enumerate(layout.left) if left < 0]
+    np.testing.assert_array_equal(a.counts[:, leaves].sum(1), a.lengths.sum(1))
+    count, total, squares = a.obs_moments()
+    assert count == a.lengths.sum() and total.shape == (8,) and (squares >= 0).all()
+    assert a.obs_sum[:, 1].sum() == total[1]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_step_limit_aborts_and_the_next_call_is_whole(workers: int) -> None:
+    from tree_es.fitness import Aborted, Evaluator, episode_seeds
+
+    layout, W = _lander_population(4)
+    seeds = episode_seeds(3, "train", 2, 2)
+    with Evaluator("LunarLander-v3", {}, workers=workers) as ev:
+        full = ev.episodes(layout, W, seeds)
+        total = int(full.lengths.sum())
+        with pytest.raises(Aborted) as stop:
+            ev.episodes(layout, W, seeds, step_limit=total - 1)
+        assert stop.value.reason == "budget"
+        exact = ev.episodes(layout, W, seeds, step_limit=total)  # exactly the budget is not past it
+        np.testing.assert_array_equal(exact.returns, full.returns)
+        ev.control.stop()
+        with pytest.raises(Aborted, match=r"evaluation aborted \(signal\)"):
+            ev.episodes(layout, W, seeds)
+        ev.control.clear()
+        np.testing.assert_array_equal(ev.episodes(layout, W, seeds).lengths, full.lengths)
+
+
+def test_episodes_reshape_sums_counts_per_individual() -> None:
+    from tree_es.fitness import Episodes
+
+    ep = Episodes(
+        np.arange(6.0),
+        np.arange(6),
+        np.array([0, 0, 1, 0, 0, 0], bool),
+        np.arange(12).reshape(6, 2),
+        np.ones((6, 3)),
+        np.full((6, 3), 2.0),
+    )
+    r = ep.reshape(2, 3)
+    np.testing.assert_array_equal(r.returns, [[0, 1, 2], [3, 4, 5]])
+    np.testing.assert_array_equal(r.lengths, [[0, 1, 2], [3, 4, 5]])
+    np.testing.assert_array_equal(r.nonfinite, [[False, False, True], [False, False, False]])
+    np.testing.assert_array_equal(r.counts, [[0 + 2 + 4, 1 + 3 + 5], [6 + 8 + 10, 7 + 9 + 11]])
+    assert r.obs_sum is ep.obs_sum and r.obs_sq is ep.obs_sq  # per row, as collected
+    count, total, squares = r.obs_moments()  # the non-finite row 2 is left out
+    assert count == 0 + 1 + 3 + 4 + 5
+    np.testing.assert_array_equal(total, [5.0] * 3)
+    np.testing.assert_array_equal(squares, [10.0] * 3)
+    assert Episodes(np.zeros(1), np.zeros(1), np.zeros(1, bool)).obs_moments() is None
+
+
+def test_evaluator_adapter_is_the_leafs() -> None:
+    from tree_es.fitness import Evaluator
+
+    with Evaluator("Pendulum-v1", {}) as ev:
+        assert ev.adapter("perceptron").rescale and not ev.adapter("linear").rescale

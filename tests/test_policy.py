@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from collections.abc import Iterator
@@ -334,3 +335,66 @@ def test_for_env_passes_the_leaf() -> None:
     assert Adapter.for_env(env, "Pendulum-v1", leaf="perceptron").rescale
     assert not Adapter.for_env(env, "Pendulum-v1").rescale
     env.close()
+
+
+@pytest.mark.parametrize(
+    "env_id, kwargs, ok",
+    [
+        ("BipedalWalker-v3", {"hardcore": True}, True),
+        ("BipedalWalker-v3", {"hardcore": 1}, False),  # a bool default takes only true/false
+        ("BipedalWalker-v3", {"hardcore": "false"}, False),
+        ("MountainCarContinuous-v0", {"goal_velocity": 1}, True),  # an int default
+        ("MountainCarContinuous-v0", {"goal_velocity": True}, False),  # a bool is not an integer
+        ("LunarLander-v3", {"gravity": -5}, True),  # a float default takes ints and floats
+        ("LunarLander-v3", {"gravity": -5.5}, True),
+        ("LunarLander-v3", {"gravity": True}, False),
+        ("LunarLander-v3", {"gravity": math.nan}, False),
+        ("LunarLander-v3", {"gravity": math.inf}, False),
+        ("LunarLander-v3", {"gravity": "x"}, False),
+    ],
+)
+def test_env_kwargs_types_follow_the_defaults(env_id: str, kwargs: dict, ok: bool) -> None:
+    if ok:
+        check_env_kwargs(env_id, kwargs)
+    else:
+        (key,) = kwargs
+        with pytest.raises(ConfigError, match=f"env_kwargs: {key}=.* for {env_id} must be "):
+            check_env_kwargs(env_id, kwargs)
+
+
+def test_an_env_refusing_its_kwargs_is_named_with_the_first_line_of_its_error() -> None:
+    from tree_es.policy import make_env
+
+    with pytest.raises(ConfigError) as err:
+        make_env("LunarLander-v3", {"gravity": 5.0})
+    assert str(err.value) == (
+        'env_kwargs: making LunarLander-v3 with env_kwargs {"gravity": 5.0} failed '
+        "(AssertionError: gravity (current value: 5.0) must be between -12 and 0)"
+    )
+
+
+def test_env_family_names_and_thresholds() -> None:
+    from tree_es.policy import action_names, env_spec_info, feature_names, solve_threshold
+
+    assert feature_names("gymnasium.envs.box2d:LunarLander-v3", 8)[4] == "angle"  # module:Env-v0 ids too
+    assert feature_names("ALE/Whatever-v5", 2) == ["x0", "x1"]
+    assert action_names("LunarLanderContinuous-v3", 2) == ["main_throttle", "lateral_throttle"]
+    assert action_names("CartPole-v1", 3) == ["a0", "a1", "a2"]  # a known family of another size
+    assert solve_threshold("CartPole-v1", math.nan) == 475.0
+    assert solve_threshold("CartPole-v1", 100) == 100.0 and isinstance(solve_threshold("CartPole-v1", 100), float)
+    assert math.isnan(solve_threshold("Pendulum-v1", math.nan))
+    assert env_spec_info("LunarLander-v3") == {
+        "env": "LunarLander-v3",
+        "reward_threshold": 200.0,
+        "max_episode_steps": 1000,
+        "n_inputs": 8,
+        "n_outputs": 4,
+        "discrete": True,
+    }
+    info = env_spec_info("Pendulum-v1")
+    assert (info["reward_threshold"], info["max_episode_steps"], info["n_outputs"], info["discrete"]) == (
+        None,
+        200,
+        1,
+        False,
+    )

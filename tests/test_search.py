@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tree_es import search
@@ -196,3 +197,22 @@ def test_pruned_tree_returns_exactly_the_test_returns(tmp_path: Path) -> None:
     np.testing.assert_array_equal(full.returns, small.returns)
     np.testing.assert_array_equal(full.lengths, small.lengths)
     assert rec["pruned_returns_identical"] is True
+
+
+def test_warm_growth_of_a_single_leaf_gives_the_fresh_root_the_mean_variance() -> None:
+    from tree_es.models import build_model
+    from tree_es.optimizer import CMA
+
+    model = build_model("tree", 2, 1, np.random.default_rng(0), leaf="constant", init_depth=0)
+    opt = CMA(model.get_weights(), 0.5, 6, np.random.default_rng(1))
+    for _ in range(3):
+        X = opt.ask()
+        opt.tell(X, np.sum(X**2, axis=1))
+    old = opt.distribution()
+    assert old is not None
+    source, group = model.grow(np.random.default_rng(1))
+    cov = search._warm_covariance(old, source, group)
+    fresh = np.flatnonzero(source < 0)
+    assert cov is not None and fresh.size == 3  # the new root split: 2 coefficients and a bias
+    np.testing.assert_allclose(np.diag(cov)[fresh], np.mean(np.diag(old)), rtol=1e-12)
+    assert not cov[np.ix_(fresh, np.flatnonzero(source >= 0))].any()

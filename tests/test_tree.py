@@ -279,3 +279,48 @@ def test_growth_maps_old_weights_to_new_and_keeps_the_one_index(case: tuple[Tree
         for n in tree.nodes():
             np.testing.assert_array_equal(new[offsets[n.index] : offsets[n.index] + n.fn.n_weights], n.fn.weights)
             assert tree.node(n.index) is n
+
+
+def test_prune_with_visits_keeps_the_kept_nodes_counts() -> None:
+    from tree_es.tree import Tree, prune_with_visits
+
+    tree = Tree.complete(2, 2, 1, "constant", np.random.default_rng(0), 1.0)
+    visits = [10, 0, 0, 0, 10, 6, 4]  # the left subtree was never reached
+    pruned, kept = prune_with_visits(tree, visits)
+    assert pruned.n_nodes == 3 and kept == [10, 6, 4]
+    with pytest.raises(ValueError, match="got 3 counts for a tree of 7 nodes"):
+        prune_with_visits(tree, [1, 2, 3])
+
+
+def test_reprs_name_the_kind() -> None:
+    from tree_es.functions import Linear
+    from tree_es.tree import Node
+
+    assert repr(Linear(3, 2)) == "Linear(n_inputs=3, n_outputs=2)"
+    leaf = Node(Linear(3, 2))
+    assert repr(leaf) == "Node(leaf, linear, subtree nodes=1)"
+
+
+@pytest.mark.parametrize(
+    "counts, kept",
+    [
+        ([0, 0, 0], [0, 1, 2]),  # never reached at all: nothing is known, nothing is pruned
+        ([1, 0, 1], [2]),  # one visit is a visit
+        ([1, 1, 0], [1]),
+        ([3, 2, 1], [0, 1, 2]),
+    ],
+)
+def test_prune_unvisited_boundaries(counts: list[int], kept: list[int]) -> None:
+    from tree_es.tree import Tree, prune_unvisited
+
+    tree = Tree.complete(1, 2, 1, "constant", np.random.default_rng(0), 1.0)
+    pruned, index = prune_unvisited(tree, counts, return_index=True)
+    assert index == kept and pruned.n_nodes == len(kept) and pruned.root.parent is None
+    pruned.check()
+
+
+def test_split_repr() -> None:
+    from tree_es.tree import Tree
+
+    tree = Tree.complete(1, 2, 1, "constant", np.random.default_rng(0))
+    assert repr(tree.root) == "Node(split, linear, subtree nodes=3)"
