@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tree_es.config import ConfigError, TrainConfig
-from tree_es.experiments import FIRST_SEED, generated_files, load_experiments, stale_runs
+from tree_es.experiments import FIRST_SEED, load_experiments, stale_runs
 from tree_es.records import record_digest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,19 +94,24 @@ def test_every_shipped_table_is_valid():
         assert experiments, path
 
 
-def test_generated_schema_and_readme_are_current():
-    for path, text in generated_files().items():
-        assert path.read_text() == text, f"{path} is stale: run python -m tree_es.experiments"
+def _config_docs(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "tools"))
+    import config_docs
+
+    return config_docs
+
+
+def test_generated_schema_and_readme_are_current(monkeypatch):
+    for path, text in _config_docs(monkeypatch).generated_files().items():
+        assert path.read_text() == text, f"{path} is stale: run python tools/config_docs.py"
 
 
 def test_a_stale_generated_file_is_reported(tmp_path, monkeypatch):
-    from tree_es import experiments
-
+    config_docs = _config_docs(monkeypatch)
     stale = tmp_path / "experiments.schema.yaml"
     stale.write_text("properties: {}\n")
-    monkeypatch.setattr(experiments, "SCHEMA_PATH", stale)
-    monkeypatch.setattr(experiments, "README_PATH", ROOT / "config" / "README.md")
-    assert experiments.main(["--check"]) == 1 and stale.read_text() == "properties: {}\n"
+    monkeypatch.setattr(config_docs, "SCHEMA_PATH", stale)
+    assert config_docs.main(["--check"]) == 1 and stale.read_text() == "properties: {}\n"
 
 
 def _record(folder: Path, config: TrainConfig | dict) -> None:

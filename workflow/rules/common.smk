@@ -32,7 +32,7 @@ try:
 except ConfigError as err:
     raise WorkflowError(str(err)) from None
 
-# The generated row schema (from TrainConfig; python -m tree_es.experiments), an input of the
+# The generated row schema (from TrainConfig; python tools/config_docs.py), an input of the
 # rules that read the table, relative to the working directory so they see the same path.
 EXPERIMENTS_SCHEMA = os.path.relpath(os.path.join(workflow.basedir, "workflow/schemas/experiments.schema.yaml"))
 try:
