@@ -144,3 +144,20 @@ def test_workflow_finds_targets_without_argv_and_has_true_comments() -> None:
     snakefile = (ROOT / "Snakefile").read_text()
     assert 'os.environ.setdefault("OPENBLAS_NUM_THREADS"' not in snakefile
     assert "OPENBLAS_NUM_THREADS" in snakefile and "`threads`" in snakefile
+
+
+def test_no_learning_side_module_imports_the_study_side() -> None:
+    import ast
+
+    package = Path(tree_es.__file__).parent
+    for path in package.rglob("*.py"):
+        if "study" in path.relative_to(package).parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.ImportFrom):
+                names = [("." * node.level) + (node.module or "")]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            for name in names:
+                assert "study" not in name.split("."), f"{path.name} imports {name}"

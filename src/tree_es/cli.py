@@ -338,17 +338,15 @@ def _status(args: argparse.Namespace) -> int:
     return EXIT_USAGE if problems else 0
 
 
-def _compare(args: argparse.Namespace) -> int:
-    from .study.compare import compare_runs
-    from .study.figures import FigureOptions
+#: commands that live on the study side, found by name: the learning side imports none of it
+STUDY_COMMANDS = {"compare": "tree_es.study.compare"}
 
-    try:
-        table, written = compare_runs(args.runs, args.out, FigureOptions(grid_points=args.grid_points, reps=args.reps))
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    print(printable_lines(table))
-    print(printable_lines("\n".join(f"wrote {p}" for p in written)))
-    return 0
+
+def _study_command(name: str) -> Any:
+    """The `command(args)` function of a study-side command."""
+    import importlib
+
+    return importlib.import_module(STUDY_COMMANDS[name]).command
 
 
 def one_line(text: str) -> str:
@@ -393,13 +391,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "evaluate": _evaluate,
         "show": _show,
         "status": _status,
-        "compare": _compare,
     }
     try:
         # --env typed on the command line allows its own module
         modules = [*getattr(args, "allow_import", []), *filter(None, [env_module(getattr(args, "env", None) or "")])]
         with allowing(modules):
-            return command[args.command](args)
+            run = command[args.command] if args.command in command else _study_command(args.command)
+            return run(args)
     except (ConfigError, TreeFormatError) as err:
         print(f"tree-es {args.command}: error: {one_line(str(err))}", file=sys.stderr)
         return EXIT_USAGE

@@ -14,6 +14,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from .aggregate import aggregate
 from .figures import FigureData, FigureOptions, write
@@ -68,3 +69,18 @@ def compare_runs(
             written += paths
     source = f"{len(summary)} readable runs of the {len(folders)} folders given."
     return results_markdown(results_numbers(summary, missing), missing, source), written
+
+
+def command(args: Any) -> int:
+    """`tree-es compare RUN... --out DIR`: the results table on stdout, the figures into DIR."""
+    from ..cli import printable_lines
+    from ..config import ConfigError
+    from .figures import FigureOptions
+
+    try:
+        table, written = compare_runs(args.runs, args.out, FigureOptions(grid_points=args.grid_points, reps=args.reps))
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    print(printable_lines(table))
+    print(printable_lines("\n".join(f"wrote {p}" for p in written)))
+    return 0
