@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from . import safeio
 from .config import ConfigError, TrainConfig
 
 MAGIC = b"tree-es checkpoint 2\n"
@@ -67,7 +68,7 @@ def _key(create: bool) -> bytes | None:
         return None
     try:
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
         with os.fdopen(fd, "wb") as f:
             f.write(secrets.token_bytes(KEY_BYTES))
     except FileExistsError:  # another job created it first
@@ -94,10 +95,9 @@ def state_fields(state: Any) -> dict[str, Any]:
 
 
 def save_checkpoint(path: Path, config: TrainConfig, state: Any) -> None:
-    """Write the state atomically (temporary file, fsync, rename); no temporary file is left
-    behind when writing fails (e.g. a full disk)."""
+    """Write the state atomically (temporary file, fsync, rename; safeio: never through a
+    symlink); no temporary file is left behind when writing fails (e.g. a full disk)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = pickle.dumps(state_fields(state), protocol=pickle.HIGHEST_PROTOCOL)
     header: dict[str, Any] = {
         "format": FORMAT,
@@ -109,16 +109,21 @@ def save_checkpoint(path: Path, config: TrainConfig, state: Any) -> None:
         "written": time.time(),
     }
     header["hmac"] = _mac(_key(create=True), header, payload)  # type: ignore[arg-type]
-    tmp = path.with_name(path.name + ".tmp")
+    data = MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + payload
+    safeio.write_atomic(path, data, what="--checkpoint", fsync=True)
+
+
+def looks_like_checkpoint(path: Path) -> bool:
+    """Whether the regular file `path` starts like a tree-es checkpoint (so replacing it loses
+    no other file); only its first bytes are read, a symlink or other kind is not opened."""
+    if not safeio.is_file(path):
+        return False
     try:
-        with tmp.open("wb") as f:
-            f.write(MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return False
+    with os.fdopen(fd, "rb") as f:
+        return f.read(len(MAGIC)) == MAGIC
 
 
 def read_header(path: Path) -> tuple[dict[str, Any], bytes]:
@@ -199,7 +204,7 @@ def move_aside(path: Path) -> Path:
     stamp = time.strftime("%Y%m%dT%H%M%S")
     target = path.with_name(f"{path.name}.refused-{stamp}")
     n = 1
-    while target.exists():
+    while safeio.lstat(target) is not None:
         n += 1
         target = path.with_name(f"{path.name}.refused-{stamp}-{n}")
     os.replace(path, target)

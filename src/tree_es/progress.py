@@ -24,6 +24,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+from . import safeio
 from .config import TrainConfig
 from .records import LOG_COLUMNS, csv_cells, write_csv, write_json
 
@@ -100,10 +101,10 @@ class RunProgress:
         self.last: dict[str, Any] | None = rows[-1] if rows else None
         self._next_line = 0.0  # monotonic time of the next plain line (0: at the first generation)
         self._next_state = 0.0
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        safeio.ensure_folder(self.out_dir)
         self.log_path = self.out_dir / "log.csv"
         write_csv(self.log_path, LOG_COLUMNS, rows)
-        self._log = self.log_path.open("a", newline="")
+        self._log = safeio.open_append(self.log_path)
         self._writer = csv.writer(self._log)
         self._write_state("running")
 

@@ -19,13 +19,14 @@ import os
 import platform
 import shutil
 import subprocess
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import safeio
 from .models import FORMAT, VERSION, model_from_dict
 from .policy import Adapter, make_env
 from .tree import TreeFormatError
@@ -191,16 +192,8 @@ def write_json(path: Path, data: Any) -> None:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write `text` to a temporary file and rename it; no temporary file is left on failure."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with tmp.open("w", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """Write `text` to a temporary file and rename it (safeio.write_atomic: regular files only)."""
+    safeio.write_atomic(Path(path), text)
 
 
 def _clean(x: Any) -> Any:
@@ -253,50 +246,76 @@ def digest(text: str | bytes) -> str:
     return hashlib.sha256(text.encode() if isinstance(text, str) else text).hexdigest()
 
 
-def write_run_folder(out_dir: Path, files: dict[str, str], record: dict[str, Any]) -> dict[str, Any]:
+def write_run_folder(
+    out_dir: Path,
+    files: dict[str, str],
+    record: dict[str, Any],
+    before_publish: Callable[[], None] | None = None,
+) -> dict[str, Any]:
     """Publish a run's final files so that the folder never pairs files of two runs.
 
     `record` (run.json) gets a ``files`` entry with the SHA-256 of each of `files`; all are
     written into a temporary folder beside `out_dir`, which then replaces it: the old
     folder is renamed away, the new one renamed into place, and the old one removed. A kill
-    at any point leaves either the old folder, no folder, or the new one, never a mixture.
-    Returns the record as written.
+    at any point leaves either the old folder, no folder (`remove_stale_parts` puts the old
+    one back), or the new one, never a mixture. `before_publish` is called before anything
+    is written and again before the first rename; an exception it raises (a signal) leaves
+    the old folder as it was. Every name is created anew, never written through a symlink
+    (safeio). Returns the record as written.
     """
     out_dir = Path(out_dir)
     record = {**record, "files": {name: digest(text) for name, text in files.items()}}
-    new = out_dir.with_name(f".{out_dir.name}.new-{os.getpid()}")
-    old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+    new, old = part_path(out_dir, "new"), part_path(out_dir, "old")
+    if before_publish is not None:
+        before_publish()
     for stale in (new, old):
-        shutil.rmtree(stale, ignore_errors=True)
+        safeio.remove_folder(stale)
     try:
-        new.mkdir(parents=True)
+        safeio.make_folder(new)
         for name, text in {**files, "run.json": json_text(record)}.items():
-            with (new / name).open("w", newline="") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-        if out_dir.exists():
-            os.replace(out_dir, old)
+            safeio.write_new(new / name, text, fsync=True)
+        if before_publish is not None:
+            before_publish()
+        if safeio.lstat(out_dir) is not None:
+            safeio.move_folder(out_dir, old)
         os.replace(new, out_dir)
     except BaseException:
         shutil.rmtree(new, ignore_errors=True)
-        if old.exists() and not out_dir.exists():
+        if safeio.is_folder(old) and safeio.lstat(out_dir) is None:
             os.replace(old, out_dir)  # put the previous folder back
         raise
     shutil.rmtree(old, ignore_errors=True)
     return record
 
 
-def remove_stale_parts(out_dir: Path) -> None:
-    """Remove temporary folders a killed `write_run_folder` left beside `out_dir`."""
+#: what the folders beside a run folder are for: the next folder while it is written, the
+#: previous one while they are swapped, and the live files of a retrain of a finished run
+PARTS = ("new", "old", "live")
+
+
+def part_path(out_dir: Path, part: str) -> Path:
+    """The hidden folder ``.<name>.<part>-<pid>`` beside a run folder (`PARTS`)."""
     out_dir = Path(out_dir)
-    for part in out_dir.parent.glob(f".{out_dir.name}.new-*"):
-        shutil.rmtree(part, ignore_errors=True)
-    for part in out_dir.parent.glob(f".{out_dir.name}.old-*"):
-        if out_dir.exists():
-            shutil.rmtree(part, ignore_errors=True)
-        else:  # killed between the two renames: the old folder is the run folder
-            os.replace(part, out_dir)
+    return out_dir.with_name(f".{out_dir.name}.{part}-{os.getpid()}")
+
+
+def remove_stale_parts(out_dir: Path) -> None:
+    """Remove the folders a killed run left beside `out_dir` (and its temporary files inside).
+
+    A previous folder (``.old-``) left with no run folder is the run folder (killed between
+    the two renames) and is put back. Only real folders are touched: a symlink or other
+    file at one of these names is refused (safeio.remove_folder), not followed."""
+    out_dir = Path(out_dir)
+    for part in ("new", "live", "old"):
+        for stale in sorted(out_dir.parent.glob(f".{out_dir.name}.{part}-*")):
+            if part == "old" and safeio.lstat(out_dir) is None:
+                safeio.move_folder(stale, out_dir)  # killed between the two renames: the old folder is the run
+            else:
+                safeio.remove_folder(stale)
+    if safeio.is_folder(out_dir):
+        for leftover in out_dir.iterdir():
+            if safeio.is_temp_name(leftover.name) and safeio.is_file(leftover):
+                leftover.unlink()
 
 
 def read_run_record(folder: Path) -> dict[str, Any] | None:
