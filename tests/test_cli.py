@@ -48,13 +48,13 @@ def test_help_explains_every_option() -> None:
         (["train", "--env", "CartPole-v1", "--leaf", "relu", "--out", "x"], "invalid choice: 'relu'"),
         (
             ["train", "--env", "CartPole-v1", "--popsize", "-3", "--out", "x"],
-            "popsize: expected 0 (pycma's default) or an integer >= 2, got -3",
+            "popsize: expected 0 (pycma's default) or an integer >= 2 and <= 10000, got -3",
         ),
         (["train", "--env", "CartPol-v1", "--out", "x"], "'CartPol-v1' is not a registered Gymnasium id"),
         (["train", "--env", "CartPole-v1", "--env-kwargs", "{bad", "--out", "x"], "env_kwargs is not valid JSON"),
         (
             ["train", "--env", "CartPole-v1", "--sigma0", "abc", "--out", "x"],
-            "argument --sigma0: 'abc' is not a number; expected a finite number > 0",
+            "argument --sigma0: 'abc' is not a number; expected a finite number >= 1e-12 and <= 10000",
         ),
         (["train", "--env", "FrozenLake-v1", "--out", "x"], "observation space Discrete(16) is not supported"),
         (
@@ -83,7 +83,7 @@ def test_usage_error_in_a_real_process_has_no_traceback() -> None:
     p = run("train", "--env", "CartPole-v1", "--max-nodes", "0", "--out", "x")
     assert (
         p.returncode == 2
-        and p.stderr.strip() == "tree-es train: error: config: max_nodes: expected an integer >= 1, got 0"
+        and p.stderr.strip() == "tree-es train: error: config: max_nodes: expected an integer >= 1 and <= 4095, got 0"
     )
 
 

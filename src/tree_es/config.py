@@ -42,6 +42,22 @@ TREE: tuple[str, ...] = ("tree",)
 
 TRUE, FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
+# Upper bounds of the settings, from what one machine can hold and do. Memory: a population
+# is popsize x n_weights doubles and CMA-ES keeps n_weights^2 ones (`validate.check_resources`
+# checks the product for the env at hand). Time: episodes x steps; an env step takes about a
+# microsecond to a millisecond, so 10^6 steps are seconds to minutes and 10^11 days.
+MAX_POPSIZE = 10_000  # x 4,000 weights = 320 MB per population copy
+MAX_HIDDEN = 4096  # units of one mlp layer: two such layers are 16.8 M weights
+MAX_NODES = 4095  # a complete tree of depth 11; its weights grow with the env's inputs
+MAX_EPISODES = 1000  # training episodes per individual: popsize x this x steps per generation
+MAX_VAL_EPISODES = 100_000  # validation or test episodes: 10^8 steps of a 1,000-step env
+MAX_NSTEPS = 10**7  # steps of one episode
+MAX_ENV_STEPS = 10**12  # a training budget of about a week at 10^6 steps/s
+MAX_COUNT = 10**9  # generations, patience and periods counted in generations
+MAX_SIGMA = 1e4  # step sizes and init scales: weights beyond 10^4 times the inputs saturate any node
+MIN_SIGMA = 1e-12  # a step size below this does not move doubles of order 1
+MAX_SEED = 2**63 - 1  # seeds are 64-bit integers (numpy's SeedSequence entropy)
+
 
 class ConfigError(ValueError):
     """A configuration value is wrong; the message names the key and what is allowed."""
@@ -113,6 +129,7 @@ class TrainConfig:
         "Hidden layer sizes of the mlp model.",
         (16,),
         ge=1,
+        le=MAX_HIDDEN,
         models=("mlp",),
         hyper=9,
         cell="comma-separated, e.g. 16 or 16,16",
@@ -137,6 +154,7 @@ class TrainConfig:
         "Generations without an improvement of more than min_delta before the tree grows.",
         50,
         ge=1,
+        le=MAX_COUNT,
         models=TREE,
         hyper=4,
     )
@@ -158,6 +176,7 @@ class TrainConfig:
         "The tree does not grow beyond this many nodes.",
         15,
         ge=1,
+        le=MAX_NODES,
         models=TREE,
         hyper=8,
     )
@@ -165,10 +184,11 @@ class TrainConfig:
         "CMA-ES population size (0 = pycma's default 4 + 3 ln n; see TrainConfig.cma_popsize).",
         0,
         ge=2,
+        le=MAX_POPSIZE,
         special={0: "pycma's default"},
         hyper=1,
     )
-    sigma0: float = setting("Initial CMA-ES step size.", 0.5, gt=0, hyper=2)
+    sigma0: float = setting("Initial CMA-ES step size.", 0.5, ge=MIN_SIGMA, le=MAX_SIGMA, hyper=2)
     growth_restart: GrowthRestart = setting(
         "How CMA-ES restarts after a growth: cold (fresh covariance and sigma0, as in the "
         "thesis) or warm (keep step size and covariance of the old weights; copied nodes "
@@ -181,6 +201,7 @@ class TrainConfig:
         "Step size CMA-ES restarts with after a growth (0 = use sigma0).",
         0.0,
         ge=0,
+        le=MAX_SIGMA,
         models=TREE,
         hyper=18,
     )
@@ -188,30 +209,35 @@ class TrainConfig:
         "Initial weights are drawn uniformly from [-init_scale, init_scale].",
         0.1,
         ge=0,
+        le=MAX_SIGMA,
         hyper=19,
     )
     episodes: int = setting(
         "Training episodes per fitness evaluation (mean return; default 2: see docs/decisions.md).",
         2,
         ge=1,
+        le=MAX_EPISODES,
         hyper=3,
     )
     nsteps: int = setting(
         "Step limit per episode (Algorithm 1's nsteps; 0 = the env's own time limit).",
         0,
         ge=0,
+        le=MAX_NSTEPS,
         hyper=17,
     )
     max_env_steps: int = setting(
         "Budget: stop after this many training env steps.",
         3_000_000,
         ge=0,
+        le=MAX_ENV_STEPS,
         hyper=10,
     )
     max_generations: int = setting(
         "Budget: stop after this many generations (0 = no limit).",
         0,
         ge=0,
+        le=MAX_COUNT,
         hyper=11,
     )
     validate_every: int = setting(
@@ -220,10 +246,15 @@ class TrainConfig:
         "about a fifth of the training steps; see docs/decisions.md).",
         10,
         ge=1,
+        le=MAX_COUNT,
         hyper=12,
     )
-    val_episodes: int = setting("Validation episodes (fixed seeds, disjoint from others).", 30, ge=1, hyper=13)
-    test_episodes: int = setting("Held-out test episodes for the final incumbent.", 100, ge=1, hyper=14)
+    val_episodes: int = setting(
+        "Validation episodes (fixed seeds, disjoint from others).", 30, ge=1, le=MAX_VAL_EPISODES, hyper=13
+    )
+    test_episodes: int = setting(
+        "Held-out test episodes for the final incumbent.", 100, ge=1, le=MAX_VAL_EPISODES, hyper=14
+    )
     solve_threshold: float = setting(
         "Score that counts as solved (nan = the env spec's reward_threshold).",
         math.nan,
@@ -245,8 +276,10 @@ class TrainConfig:
         hyper=23,
     )
     backend: Backend = setting("Simulator: gymnasium (reference) or envpool (batched C++).", "gymnasium", hyper=20)
-    seed: int = setting("Run seed; every random stream of the run is derived from it.", 0, ge=0, column=False)
-    checkpoint_every: int = setting("Write a checkpoint every this many generations.", 10, ge=1)
+    seed: int = setting(
+        "Run seed; every random stream of the run is derived from it.", 0, ge=0, le=MAX_SEED, column=False
+    )
+    checkpoint_every: int = setting("Write a checkpoint every this many generations.", 10, ge=1, le=MAX_COUNT)
     wrappers: tuple[Wrapper, ...] = setting(
         "Gymnasium observation wrappers applied in order after gymnasium.make, e.g. "
         "FlattenObservation for Dict or Tuple observations (gymnasium backend only).",
@@ -380,7 +413,7 @@ class Spec:
         if self.kind == "json":
             return "a JSON object"
         if self.kind == "sizes":
-            return "positive integer sizes such as 16 or 16,16"
+            return "positive integer sizes such as 16 or 16,16" + (f", each <= {_num(self.le)}" if self.le else "")
         if self.kind == "text":
             return "text matching " + self.pattern if self.pattern else "non-empty text"
         noun = "an integer" if self.kind == "int" else "a finite number"
@@ -415,7 +448,8 @@ class Spec:
         if kind == "json":
             return isinstance(value, dict) and all(isinstance(k, str) for k in value)
         if kind == "sizes":
-            return isinstance(value, tuple) and bool(value) and all(_is_int(v) and v >= 1 for v in value)
+            top = math.inf if self.le is None else self.le
+            return isinstance(value, tuple) and bool(value) and all(_is_int(v) and 1 <= v <= top for v in value)
         if kind == "text":
             import re
 
@@ -501,7 +535,8 @@ class Spec:
         elif kind == "json":
             prop = {"type": "object"}
         elif kind == "sizes":
-            prop = {"type": "array", "minItems": 1, "items": {"type": "integer", "minimum": 1}}
+            item = {"type": "integer", "minimum": 1, **({"maximum": self.le} if self.le is not None else {})}
+            prop = {"type": "array", "minItems": 1, "items": item}
         elif kind == "text":
             prop = {"type": "string", "minLength": 1}
             if self.pattern:

@@ -85,6 +85,7 @@ properties:
     items:
       type: integer
       minimum: 1
+      maximum: 4096
     description: 'Hidden layer sizes of the mlp model. In the table: comma-separated, e.g. 16 or 16,16.'
     x-models:
     - mlp
@@ -113,6 +114,7 @@ properties:
   patience:
     type: integer
     minimum: 1
+    maximum: 1000000000
     description: Generations without an improvement of more than min_delta before the tree grows.
     x-models:
     - tree
@@ -137,6 +139,7 @@ properties:
   max_nodes:
     type: integer
     minimum: 1
+    maximum: 4095
     description: The tree does not grow beyond this many nodes.
     x-models:
     - tree
@@ -146,11 +149,13 @@ properties:
     - const: 0
     - type: integer
       minimum: 2
+      maximum: 10000
     description: CMA-ES population size (0 = pycma's default 4 + 3 ln n; see TrainConfig.cma_popsize).
     default: 0
   sigma0:
     type: number
-    exclusiveMinimum: 0
+    minimum: 1.0e-12
+    maximum: 10000.0
     description: Initial CMA-ES step size.
     default: 0.5
   growth_restart:
@@ -166,6 +171,7 @@ properties:
   growth_sigma:
     type: number
     minimum: 0
+    maximum: 10000.0
     description: Step size CMA-ES restarts with after a growth (0 = use sigma0).
     x-models:
     - tree
@@ -173,31 +179,37 @@ properties:
   init_scale:
     type: number
     minimum: 0
+    maximum: 10000.0
     description: Initial weights are drawn uniformly from [-init_scale, init_scale].
     default: 0.1
   episodes:
     type: integer
     minimum: 1
+    maximum: 1000
     description: 'Training episodes per fitness evaluation (mean return; default 2: see docs/decisions.md).'
     default: 2
   nsteps:
     type: integer
     minimum: 0
+    maximum: 10000000
     description: Step limit per episode (Algorithm 1's nsteps; 0 = the env's own time limit).
     default: 0
   max_env_steps:
     type: integer
     minimum: 0
+    maximum: 1000000000000
     description: 'Budget: stop after this many training env steps.'
     default: 3000000
   max_generations:
     type: integer
     minimum: 0
+    maximum: 1000000000
     description: 'Budget: stop after this many generations (0 = no limit).'
     default: 0
   validate_every:
     type: integer
     minimum: 1
+    maximum: 1000000000
     description: 'Score the generation''s best and CMA-ES''s mean on the validation seeds every this many
       generations; the best of them is the incumbent (default 10: validation then costs about a fifth
       of the training steps; see docs/decisions.md).'
@@ -205,11 +217,13 @@ properties:
   val_episodes:
     type: integer
     minimum: 1
+    maximum: 100000
     description: Validation episodes (fixed seeds, disjoint from others).
     default: 30
   test_episodes:
     type: integer
     minimum: 1
+    maximum: 100000
     description: Held-out test episodes for the final incumbent.
     default: 100
   solve_threshold:
@@ -244,5 +258,6 @@ properties:
   checkpoint_every:
     type: integer
     minimum: 1
+    maximum: 1000000000
     description: Write a checkpoint every this many generations.
     default: 10
