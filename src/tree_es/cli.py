@@ -20,7 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .config import BACKENDS, ConfigError, Spec, TrainConfig, specs
+from . import safeio
+from .config import BACKENDS, MAX_SEED, MAX_VAL_EPISODES, ConfigError, Spec, TrainConfig, specs
 
 EXIT_USAGE = 2
 
@@ -213,6 +214,17 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_output_file(path: Path, what: str, inputs: dict[str, Path]) -> None:
+    """Refuse an output file named on the command line that tree-es may not write: not a file
+    name in an existing folder, a symlink or other non-regular file, a file inside a run
+    folder, or one of the command's `inputs`."""
+    if str(path) in ("", ".") or path.name in ("", ".", "..") or safeio.is_folder(path) or not path.parent.is_dir():
+        raise ConfigError(f"{what} {path}: expected a file name in an existing folder")
+    safeio.check_target(path, what)
+    safeio.refuse_inside_run_folder(path, what, "write it elsewhere")
+    safeio.refuse_same_file(path, inputs, what)
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -220,12 +232,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     from .records import load_model, model_shape, read_run_record, write_csv
     from .tree import TreeFormatError
 
-    if args.episodes < 1:
-        raise ConfigError(f"--episodes: expected an integer >= 1, got {args.episodes}")
-    if args.seed is not None and args.seed < 0:
-        raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
-    if args.csv is not None and (args.csv.is_dir() or not args.csv.parent.is_dir()):
-        raise ConfigError(f"--csv {args.csv}: expected a file name in an existing folder")
+    if not 1 <= args.episodes <= MAX_VAL_EPISODES:
+        raise ConfigError(f"--episodes: expected an integer from 1 to {MAX_VAL_EPISODES:,}, got {args.episodes}")
+    if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
+        raise ConfigError(f"--seed: expected an integer from 0 to {MAX_SEED}, got {args.seed}")
+    if args.csv is not None:
+        check_output_file(args.csv, "--csv", {"model file": args.model})
     model, meta = load_model(args.model)
     seed = args.seed
     if seed is None:
@@ -256,7 +268,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"min {np.min(r):.2f}, max {np.max(r):.2f} over {args.episodes} episodes (test seeds of run seed {seed})"
     )
     if args.csv:
-        write_csv(
+        write_csv(  # safeio.write_atomic: a regular file, never through a link
             args.csv,
             ["episode", "seed", "return", "length"],
             [

@@ -20,6 +20,7 @@ from .records import LOG_COLUMNS, csv_text, git_commit, json_text, machine, mode
 from .tree import prune_unvisited
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
     from pathlib import Path
 
     from .search import State
@@ -38,11 +39,14 @@ def finish(
     threshold: float,
     workers: int,
     resumed_from: int | None,
+    before_publish: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """Test the incumbent on gymnasium (the reference simulator, whatever trained it), prune
-    unvisited nodes, write the run folder."""
+    unvisited nodes, write the run folder (`before_publish`: see records.write_run_folder)."""
     if evaluator.backend == "gymnasium":
-        return _write_run(config, evaluator, evaluator, state, out_dir, threshold, workers, resumed_from)
+        return _write_run(
+            config, evaluator, evaluator, state, out_dir, threshold, workers, resumed_from, before_publish
+        )
     with Evaluator(
         config.env,
         config.env_kwargs,
@@ -52,7 +56,9 @@ def finish(
         obs_scaling=scaling_of(config),
         wrappers=config.wrappers,
     ) as reference:
-        return _write_run(config, evaluator, reference, state, out_dir, threshold, workers, resumed_from)
+        return _write_run(
+            config, evaluator, reference, state, out_dir, threshold, workers, resumed_from, before_publish
+        )
 
 
 def _write_run(
@@ -64,6 +70,7 @@ def _write_run(
     threshold: float,
     workers: int,
     resumed_from: int | None,
+    before_publish: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """The test episodes on `tester`, the pruning check, and the run folder's files."""
     assert state.incumbent is not None  # the first generation validates
@@ -98,7 +105,7 @@ def _write_run(
     }
     backends = (evaluator.backend, tester.backend)
     record = _record(config, state, threshold, workers, resumed_from, backends, model, (n_pruned, pruned_same), ep)
-    return write_run_folder(out_dir, files, record)  # all four at once, run.json with their digests
+    return write_run_folder(out_dir, files, record, before_publish)  # all four at once, run.json with their digests
 
 
 def _record(

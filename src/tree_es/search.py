@@ -20,6 +20,7 @@ and gives the same files.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import importlib.util
 import math
@@ -34,7 +35,7 @@ from typing import Any
 import cma
 import numpy as np
 
-from . import checkpoint
+from . import checkpoint, safeio
 from .checkpoint import CheckpointMismatch, save_checkpoint
 from .config import TrainConfig
 from .finish import finish, scaling_of
@@ -43,10 +44,8 @@ from .models import build_model
 from .normalize import RunningStats, fold
 from .policy import env_spec_info, solve_threshold
 from .progress import RunProgress, progress_period
-from .records import (
-    remove_stale_parts,
-)
-from .validate import RunLock, check_run_paths
+from .records import part_path, remove_stale_parts
+from .validate import RunLock, check_resources, check_run_paths
 
 #: stand-in fitness CMA-ES is told for individuals hit by non-finite rewards/observations
 WORST = -1e300
@@ -164,6 +163,16 @@ class _SignalFlag:
         self.signum = signum
         if self.on_signal is not None:
             self.on_signal()
+
+    def raise_if_set(self) -> None:
+        """Raise `Aborted("signal")` if a signal came (a point where stopping loses nothing)."""
+        if self.signum is not None:
+            raise Aborted("signal")
+
+    def check(self, where: str) -> None:
+        """Raise `Interrupted` (its message: the signal and `where`) if a signal came."""
+        if self.signum is not None:
+            raise Interrupted(f"stopped by signal {self.signum} {where}")
 
     def __exit__(self, *exc: object) -> None:
         for sig, handler in self.previous.items():
@@ -434,61 +443,81 @@ def train(
     workflow manager that deletes a failed job's outputs keeps it. An existing checkpoint
     is resumed (refused if it belongs to another config or package, or is not signed with
     this user's key; with ``on_mismatch="move"`` moved aside instead) unless `fresh`. Output
-    and checkpoint paths are checked and the folder locked (validate.py) before any compute;
-    the final files are published together (records.write_run_folder).
+    and checkpoint paths and the machine's resources are checked and both locked
+    (validate.py) before any compute. A finished run folder is refused unless `fresh` (or a
+    checkpoint of its retrain is resumed): it then stays as it is, the live files going to a
+    folder beside it, until the new one is published in its place (records.write_run_folder).
     `progress`: seconds between progress lines on stderr (True: every 10 s; a bar on a
     terminal); log.csv and progress.json are kept current either way (progress.py).
+    SIGTERM/SIGINT at any moment stop the run with a checkpoint from which the same command
+    (without `fresh`) completes it into the same files (`Interrupted`).
     """
     out_dir = Path(out_dir)
-    env_spec_info(config.env, config.env_kwargs, config.wrappers)  # id, kwargs, spaces: before anything is written
     ckpt = Path(checkpoint_path) if checkpoint_path else out_dir.with_name(out_dir.name + ".checkpoint.pkl")
-    threshold = solve_threshold(config.env, config.solve_threshold)
-    # running normalization lives in the weights (normalize.fold): the runners see raw observations
-    check_run_paths(out_dir, ckpt)
-    if ckpt.exists() and not fresh and on_mismatch == "refuse":
-        checkpoint.check_checkpoint(ckpt, config)  # refused before anything is written (again under the lock)
-    lock = RunLock(out_dir).acquire()
-    try:
-        remove_stale_parts(out_dir)
-        evaluator = Evaluator(
-            config.env,
-            config.env_kwargs,
-            config.nsteps,
-            training_backend(config.backend),
-            workers,
-            obs_scaling=scaling_of(config),
-            wrappers=config.wrappers,
-        )
-    except BaseException:
-        lock.release()
-        raise
-    try:
-        state, resumed_from = _start(config, evaluator, ckpt, fresh, on_mismatch)
-        t0 = time.perf_counter()
-        live = RunProgress(out_dir, config, state.log, every=progress_period(progress))
-        with _SignalFlag(evaluator.control.stop) as flag, live:
-            while _budget_left(config, state):
-                try:
-                    row = _generation(config, evaluator, state, threshold, t0)
-                except Aborted:  # a signal mid-generation: the state is as before it
-                    row = None
-                if row is not None:
-                    state.log.append(row)
-                    live.update(row)  # log.csv row, progress line or bar, progress.json
-                if flag.signum is not None or state.generation % config.checkpoint_every == 0:
-                    state.wall += time.perf_counter() - t0
-                    t0 = time.perf_counter()
+    again = "run the same command again" + (" without --fresh" if fresh else "") + " to resume"
+    with _SignalFlag() as flag:  # a signal before the loop is acted on at the next check
+        info = env_spec_info(config.env, config.env_kwargs, config.wrappers)  # before anything is written
+        threshold = solve_threshold(config.env, config.solve_threshold)
+        # running normalization lives in the weights (normalize.fold): the runners see raw observations
+        check_run_paths(out_dir, ckpt, fresh=fresh)
+        check_resources(config, info["n_inputs"], info["n_outputs"], info["max_episode_steps"])
+        if ckpt.exists() and not fresh and on_mismatch == "refuse":
+            checkpoint.check_checkpoint(ckpt, config)  # refused before anything is written (again under the lock)
+        flag.check("before training started; nothing was written")
+        lock = RunLock(out_dir, ckpt).acquire()
+        try:
+            remove_stale_parts(out_dir)
+            evaluator = Evaluator(
+                config.env,
+                config.env_kwargs,
+                config.nsteps,
+                training_backend(config.backend),
+                workers,
+                obs_scaling=scaling_of(config),
+                wrappers=config.wrappers,
+            )
+        except BaseException:
+            lock.release()
+            raise
+        flag.on_signal = evaluator.control.stop
+        try:
+            flag.check("before training started; nothing was written")
+            state, resumed_from = _start(config, evaluator, ckpt, fresh, on_mismatch)
+            # a finished run stays whole until the new one replaces it: live files beside it
+            live_dir = part_path(out_dir, "live") if (out_dir / "run.json").exists() else out_dir
+            t0 = time.perf_counter()
+            live = RunProgress(live_dir, config, state.log, every=progress_period(progress))
+            with live:
+                while _budget_left(config, state):
+                    try:
+                        row = _generation(config, evaluator, state, threshold, t0)
+                    except Aborted:  # a signal mid-generation: the state is as before it
+                        row = None
+                    if row is not None:
+                        state.log.append(row)
+                        live.update(row)  # log.csv row, progress line or bar, progress.json
+                    if flag.signum is not None or state.generation % config.checkpoint_every == 0:
+                        state.wall += time.perf_counter() - t0
+                        t0 = time.perf_counter()
+                        save_checkpoint(ckpt, config, state)
+                    if flag.signum is not None:
+                        raise Interrupted(
+                            f"stopped by signal {flag.signum} after generation {state.generation}; "
+                            f"checkpoint {ckpt}; {again}"
+                        )
+            state.wall += time.perf_counter() - t0
+            try:  # the search is done: whatever stops the test or the write keeps it in a checkpoint
+                record = finish(config, evaluator, state, out_dir, threshold, workers, resumed_from, flag.raise_if_set)
+            except BaseException:
+                with contextlib.suppress(Exception):
                     save_checkpoint(ckpt, config, state)
-                if flag.signum is not None:
-                    raise Interrupted(
-                        f"stopped by signal {flag.signum} after generation {state.generation}; "
-                        f"checkpoint {ckpt}; run the same command again to resume"
-                    )
-        state.wall += time.perf_counter() - t0
-        record = finish(config, evaluator, state, out_dir, threshold, workers, resumed_from)
-        live.done()
-        ckpt.unlink(missing_ok=True)
-    finally:
-        evaluator.close()
-        lock.release()
+                flag.check(f"during the final test episodes or write, after the search; checkpoint {ckpt}; {again}")
+                raise
+            live.done()
+            if live_dir != out_dir:
+                safeio.remove_folder(live_dir)
+            ckpt.unlink(missing_ok=True)
+        finally:
+            evaluator.close()
+            lock.release()
     return record
