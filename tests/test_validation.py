@@ -168,6 +168,7 @@ def test_the_run_folder_is_replaced_whole_and_checked_on_load(tmp_path: Path, mo
             raise KeyboardInterrupt  # a kill between "old folder away" and "new folder in"
         real(src, dst)
 
+    monkeypatch.setattr(records.safeio, "exchange", lambda a, b: False)  # where no atomic swap exists
     monkeypatch.setattr(records.os, "replace", kill_at_second_rename)
     with pytest.raises(KeyboardInterrupt):
         write_run_folder(run, {"tree.json": tree.replace("1", "2"), "log.csv": "x\n", "eval.csv": "y\n"}, {"seed": 4})

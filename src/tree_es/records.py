@@ -255,10 +255,11 @@ def write_run_folder(
     """Publish a run's final files so that the folder never pairs files of two runs.
 
     `record` (run.json) gets a ``files`` entry with the SHA-256 of each of `files`; all are
-    written into a temporary folder beside `out_dir`, which then replaces it: the old
-    folder is renamed away, the new one renamed into place, and the old one removed. A kill
-    at any point leaves either the old folder, no folder (`remove_stale_parts` puts the old
-    one back), or the new one, never a mixture. `before_publish` is called before anything
+    written into a temporary folder beside `out_dir`, which then replaces it: swapped with
+    the old folder in one step (safeio.exchange), or where that is not possible the old
+    folder is renamed away and the new one renamed into place; the old one is then removed.
+    A kill at any point leaves either the old folder or the new one (after two renames also
+    none, which `remove_stale_parts` restores), never a mixture. `before_publish` is called before anything
     is written and again before the first rename; an exception it raises (a signal) leaves
     the old folder as it was. Every name is created anew, never written through a symlink
     (safeio). Returns the record as written.
@@ -276,6 +277,9 @@ def write_run_folder(
             safeio.write_new(new / name, text, fsync=True)
         if before_publish is not None:
             before_publish()
+        if safeio.is_folder(out_dir) and safeio.exchange(new, out_dir):
+            shutil.rmtree(new, ignore_errors=True)  # the previous folder, swapped out in one step
+            return record
         if safeio.lstat(out_dir) is not None:
             safeio.move_folder(out_dir, old)
         os.replace(new, out_dir)

@@ -14,13 +14,15 @@ line naming the path, exit 2 from the command line.
 
 from __future__ import annotations
 
+import ctypes
 import errno
+import functools
 import os
 import secrets
 import shutil
 import stat
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from .config import ConfigError
 
@@ -202,6 +204,30 @@ def move_folder(src: Path, dst: Path) -> None:
             "run the command again"
         )
     os.replace(src, dst)
+
+
+@functools.cache
+def _renameat2() -> Any:
+    try:
+        return ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):  # not Linux, or a C library without it
+        return None
+
+
+def exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths in one step (Linux `renameat2` with RENAME_EXCHANGE), so that
+    a kill leaves each name with either its old or its new content. False, with nothing
+    changed, where the system or the file system cannot."""
+    call = _renameat2()
+    if call is None:
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if call(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
 
 
 def is_run_folder(folder: Path) -> bool:

@@ -45,7 +45,7 @@ from .normalize import RunningStats, fold
 from .policy import env_spec_info, solve_threshold
 from .progress import RunProgress, progress_period
 from .records import part_path, remove_stale_parts
-from .validate import RunLock, check_resources, check_run_paths
+from .validate import RunLock, check_out_name, check_resources, check_run_paths
 
 #: stand-in fitness CMA-ES is told for individuals hit by non-finite rewards/observations
 WORST = -1e300
@@ -453,14 +453,15 @@ def train(
     (without `fresh`) completes it into the same files (`Interrupted`).
     """
     out_dir = Path(out_dir)
+    check_out_name(out_dir)  # the default checkpoint is named after it
     ckpt = Path(checkpoint_path) if checkpoint_path else out_dir.with_name(out_dir.name + ".checkpoint.pkl")
     again = "run the same command again" + (" without --fresh" if fresh else "") + " to resume"
     with _SignalFlag() as flag:  # a signal before the loop is acted on at the next check
         info = env_spec_info(config.env, config.env_kwargs, config.wrappers)  # before anything is written
         threshold = solve_threshold(config.env, config.solve_threshold)
         # running normalization lives in the weights (normalize.fold): the runners see raw observations
-        check_run_paths(out_dir, ckpt, fresh=fresh)
         check_resources(config, info["n_inputs"], info["n_outputs"], info["max_episode_steps"])
+        check_run_paths(out_dir, ckpt, fresh=fresh)
         if ckpt.exists() and not fresh and on_mismatch == "refuse":
             checkpoint.check_checkpoint(ckpt, config)  # refused before anything is written (again under the lock)
         flag.check("before training started; nothing was written")

@@ -60,25 +60,24 @@ def _resolved(path: Path) -> Path:
     return Path(os.path.abspath(path)).resolve()
 
 
-def check_out_path(out_dir: Path, *, fresh: bool = False, resuming: bool = False) -> None:
-    """Refuse an --out that is no run folder of its own: empty, the current folder, a parent
-    or the root; a symlink or other non-folder; a folder inside a run folder or holding other
-    files than a run's; a finished run unless `fresh` (or `resuming` its retrain)."""
+def check_out_name(out_dir: Path) -> None:
+    """Refuse an --out that names no folder of its own: empty, the current folder, a parent
+    of it or the root (a run folder is replaced whole, and its checkpoint is named after it)."""
     text = str(out_dir)
-    fix = "choose another --out"
-    if (
-        text in ("", ".")
-        or out_dir.name in ("", ".", "..")
-        or _resolved(out_dir)
-        in (
-            Path.cwd().resolve(),
-            *Path.cwd().resolve().parents,
-        )
-    ):
+    cwd = Path.cwd().resolve()
+    if text in ("", ".") or Path(text).name in ("", ".", "..") or _resolved(Path(text)) in (cwd, *cwd.parents):
         raise ConfigError(
             f"--out {text!r}: names the current folder, a parent of it or the root, not a run folder of its own "
             "(a run folder is replaced whole when the run finishes); give a new folder, e.g. runs/x"
         )
+
+
+def check_out_path(out_dir: Path, *, fresh: bool = False, resuming: bool = False) -> None:
+    """Refuse an --out that is no run folder of its own: empty, the current folder, a parent
+    or the root; a symlink or other non-folder; a folder inside a run folder or holding other
+    files than a run's; a finished run unless `fresh` (or `resuming` its retrain)."""
+    fix = "choose another --out"
+    check_out_name(out_dir)
     st = safeio.lstat(out_dir)
     if st is not None and stat.S_ISLNK(st.st_mode):
         raise ConfigError(
@@ -132,12 +131,32 @@ def check_checkpoint_path(checkpoint: Path, out_dir: Path, *, fresh: bool = Fals
         )
 
 
+def check_own_names(out_dir: Path, checkpoint: Path) -> None:
+    """Refuse what is not tree-es's own at the names it keeps beside a run folder: anything but
+    a regular file at the lock files, anything but a real folder at a leftover temporary or
+    previous run folder (records.PARTS); checked before anything is created."""
+    from .records import PARTS
+
+    for lock in (lock_path(out_dir), lock_path(checkpoint)):
+        safeio.check_target(lock, "lock file")
+    for part in PARTS:
+        for leftover in sorted(out_dir.parent.glob(f".{out_dir.name}.{part}-*")):
+            if not safeio.is_folder(leftover):
+                st = os.lstat(leftover)
+                raise ConfigError(
+                    f"{leftover}: is a {safeio.kind(st.st_mode)} where tree-es keeps a folder of its own beside "
+                    f"--out {out_dir}; remove it and run the command again"
+                )
+
+
 def check_run_paths(out_dir: Path, checkpoint: Path, min_free: int = MIN_FREE_BYTES, *, fresh: bool = False) -> None:
     """Refuse unusable output and checkpoint paths before training starts (`check_out_path`,
-    `check_checkpoint_path`, a folder that cannot be written, too little free space)."""
+    `check_checkpoint_path`, `check_own_names`, a folder that cannot be written, too little
+    free space); nothing is created before these checks pass."""
     out_dir, checkpoint = Path(out_dir), Path(checkpoint)
     check_out_path(out_dir, fresh=fresh, resuming=not fresh and safeio.is_file(checkpoint))
     check_checkpoint_path(checkpoint, out_dir, fresh=fresh)
+    check_own_names(out_dir, checkpoint)
     _writable_folder(out_dir.parent, "--out", "choose another --out")
     _writable_folder(checkpoint.parent, "--checkpoint", "choose another --checkpoint")
     for folder in {out_dir.parent, checkpoint.parent}:
