@@ -105,8 +105,33 @@ def test_ci_runs_the_readme_install_and_the_linters() -> None:
     assert install and "--require-hashes -r requirements.lock" in install[0]
     ci = (ROOT / ".ci" / "run").read_text()
     assert install[0] in ci.splitlines()
-    for check in ("ruff check .", "ruff format --check .", "snakefmt --check .", "mypy"):
+    for check in ("ruff check .", "ruff format --check .", "snakefmt --check .", "mypy", "snakemake --lint"):
         assert check in ci.splitlines(), check
+    assert "python tools/conda_env.py --check" in ci.splitlines()
+
+
+def test_the_conda_environment_of_the_rules_is_the_lock() -> None:
+    """workflow/envs/tree-es.yaml (every rule's `conda:`) pins exactly the lock's packages with
+    the lock's hashes, as tools/conda_env.py writes it."""
+    import yaml
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import conda_env
+    finally:
+        sys.path.pop(0)
+    env_file = ROOT / "workflow" / "envs" / "tree-es.yaml"
+    assert env_file.read_text() == conda_env.env_text((ROOT / "requirements.lock").read_text()), (
+        "workflow/envs/tree-es.yaml is stale: run python tools/conda_env.py"
+    )
+    pip = yaml.safe_load(env_file.read_text())["dependencies"][-1]["pip"]
+    pinned = {_name(line.split("==")[0].split("[")[0]): line for line in pip}
+    lock = lock_entries()
+    assert set(pinned) == set(lock)
+    for name, (version, hashes) in lock.items():
+        assert f"=={version}" in pinned[name] and set(re.findall(r"sha256:([0-9a-f]{64})", pinned[name])) == set(hashes)
+    rules = [ROOT / "Snakefile", *sorted((ROOT / "workflow" / "rules").glob("*.smk"))]
+    assert all('"../envs/tree-es.yaml"' in p.read_text() for p in rules if "script:" in p.read_text())
 
 
 def test_fingerprint_follows_the_learning_side_source(tmp_path: Path) -> None:

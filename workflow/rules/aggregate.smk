@@ -20,6 +20,8 @@ rule aggregate:
         missing="results/missing.csv",
     log:
         "logs/aggregate.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         expected=[{**run, "path": run_dir(run["experiment"], run["seed"])} for run in expected_runs()],
         code=AGGREGATE_CODE,

@@ -27,6 +27,8 @@ for kind in FIGURES.values():
         log:
             f"logs/figures/{kind.stem('{slug}')}.log",
         localrule: True
+        conda:
+            "../envs/tree-es.yaml"
         params:
             kind=kind.name,
             # the report caption of the job: the registry's, with its env's readable name

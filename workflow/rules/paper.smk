@@ -31,6 +31,8 @@ rule numbers:
         "paper/generated/numbers.tex",
     log:
         "logs/paper/numbers.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         reps=config["stats"]["reps"],
         alpha=config["stats"]["alpha"],
@@ -52,8 +54,10 @@ rule sections:
         setup="paper/generated/setup_envs.tex",
     log:
         "logs/paper/sections.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
-        base="paper",
+        base=lambda wildcards, output: os.path.dirname(os.path.dirname(output.sections)),  # paper/
         code=SECTIONS_CODE,
     script:
         "../scripts/paper_sections.py"
@@ -83,6 +87,8 @@ rule rollout:
         ),
     log:
         "logs/rollout/{slug}.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         runs_dir="results/runs",
         frames=PAPER["rollout_frames"],
@@ -105,6 +111,8 @@ rule tree_rules:
         "paper/tables/rules_{slug}.tex",
     log:
         "logs/readout/rules_{slug}.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         runs_dir="results/runs",
         episodes=PAPER["readout_episodes"],
@@ -122,6 +130,8 @@ rule switches:
         SWITCHES_TABLE,
     log:
         "logs/readout/switches.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         runs_dir="results/runs",
         episodes=SWITCH_EPISODES,
@@ -143,6 +153,8 @@ rule animation:
         ),
     log:
         "logs/readout/animation_{slug}.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         runs_dir="results/runs",
         frames=PAPER["animation_frames"],
@@ -171,6 +183,8 @@ rule paper:
         report("paper/thesis.pdf", caption="../report/paper_thesis.rst", category="Thesis"),
     log:
         "logs/paper/latexmk.log",
+    conda:
+        "../envs/tree-es.yaml"
     params:
         packages=LATEX_PACKAGES,
         install=LATEX_INSTALL,

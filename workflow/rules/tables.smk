@@ -20,6 +20,8 @@ rule tables_results:
     log:
         "logs/tables.log",
     localrule: True
+    conda:
+        "../envs/tree-es.yaml"
     params:
         slugs=SLUGS,
         growth_slugs=GROWTH_SLUGS,

@@ -11,6 +11,8 @@ rule train:
         "logs/train/{experiment}/seed{seed}.log",
     benchmark:
         "results/benchmarks/train/{experiment}/seed{seed}.tsv"
+    conda:
+        "../envs/tree-es.yaml"
     threads: config["train"]["threads"]
     resources:
         mem_mb=config["train"]["mem_mb"],
