@@ -326,6 +326,14 @@ def _compare(args: argparse.Namespace) -> int:
     from .study.compare import compare_runs
     from .study.figures import FigureOptions
 
+    st = safeio.lstat(args.out)
+    if st is not None and not safeio.is_folder(args.out):
+        raise ConfigError(f"--out {args.out}: is a {safeio.kind(st.st_mode)}, not a folder; choose another --out")
+    if safeio.is_run_folder(args.out):
+        raise ConfigError(
+            f"--out {args.out}: is a run folder, whose files are published together; choose another --out"
+        )
+    safeio.refuse_inside_run_folder(args.out, "--out", "choose another --out")
     try:
         table, written = compare_runs(args.runs, args.out, FigureOptions(grid_points=args.grid_points, reps=args.reps))
     except ValueError as err:
