@@ -60,13 +60,13 @@ def test_every_state_field_round_trips(tmp_path: Path) -> None:
     back = search.load_checkpoint(path, cfg)
     for f in dataclasses.fields(search.State):  # generic: a field added later is saved too
         a, b = getattr(state, f.name), getattr(back, f.name)
-        if f.name == "es":
+        if f.name == "opt":
             np.testing.assert_array_equal(a.mean, b.mean)
-            assert a.sigma == b.sigma and a.countiter == b.countiter
-            np.testing.assert_array_equal(np.asarray(a.ask()), np.asarray(b.ask()))  # same random stream
+            assert a.sigma == b.sigma and a.popsize == b.popsize
+            np.testing.assert_array_equal(a.ask(), b.ask())  # same random stream
         elif f.name == "model":
             assert a.to_dict() == b.to_dict()
-        elif f.name == "growth_rng":
+        elif f.name in ("growth_rng", "restart_rng"):
             assert a.bit_generator.state == b.bit_generator.state
         elif f.name == "current_best":
             np.testing.assert_array_equal(a[0], b[0])

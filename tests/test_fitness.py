@@ -624,7 +624,12 @@ def test_evaluator_shares_rows_with_a_worker_that_keeps_target_rows_live(
     assert ep.lengths.dtype == np.int64 and ep.nonfinite.dtype == bool and ep.counts.dtype == np.int64
     assert len(pool.calls) == 1
     fn, *args = pool.calls[0]
-    assert fn is fit._worker_share and args[3:] == [True, 3, True, None]  # count, target = ceil(0.75 * 6 / 2), collect, shaping
+    assert fn is fit._worker_share and args[3:] == [
+        True,
+        3,
+        True,
+        None,
+    ]  # count, target = ceil(0.75 * 6 / 2), collect, shaping
     busy, idle = (worker, ev.runner) if eager else (ev.runner, worker)
     assert len(busy.envs) == 3 and len(idle.envs) == 1  # the process that ran the rows kept 3 live
     ev.close()

@@ -88,6 +88,7 @@ properties:
     items:
       type: integer
       minimum: 1
+      maximum: 4096
     description: 'Hidden layer sizes of the mlp model. In the table: comma-separated, e.g. 16 or 16,16.'
     x-models:
     - mlp
@@ -116,6 +117,7 @@ properties:
   patience:
     type: integer
     minimum: 1
+    maximum: 1000000000
     description: Generations without an improvement of more than min_delta before the tree grows.
     x-models:
     - tree
@@ -140,6 +142,7 @@ properties:
   max_nodes:
     type: integer
     minimum: 1
+    maximum: 4095
     description: The tree does not grow beyond this many nodes.
     x-models:
     - tree
@@ -149,11 +152,13 @@ properties:
     - const: 0
     - type: integer
       minimum: 2
+      maximum: 10000
     description: CMA-ES population size (0 = pycma's default 4 + 3 ln n; see TrainConfig.cma_popsize).
     default: 0
   sigma0:
     type: number
-    exclusiveMinimum: 0
+    minimum: 1.0e-12
+    maximum: 10000.0
     description: Initial CMA-ES step size.
     default: 0.5
   restarts:
@@ -171,6 +176,7 @@ properties:
     - const: 0
     - type: integer
       minimum: 1
+      maximum: 1000000000
     description: Restart CMA-ES when the incumbent's validation score has not improved for this many generations
       and the model cannot grow (0 = only on pycma's own stop conditions).
     default: 0
@@ -180,6 +186,7 @@ properties:
     - const: -1
     - type: integer
       minimum: 2
+      maximum: 1000000000
     description: 'Separable CMA-ES (a diagonal covariance, pycma''s CMA_diagonal): 0 = full covariance,
       -1 = separable in every generation, N >= 2 = separable for the first N generations of each start.'
     default: 0
@@ -202,6 +209,7 @@ properties:
   growth_sigma:
     type: number
     minimum: 0
+    maximum: 10000.0
     description: Step size CMA-ES restarts with after a growth (0 = use sigma0).
     x-models:
     - tree
@@ -209,31 +217,37 @@ properties:
   init_scale:
     type: number
     minimum: 0
+    maximum: 10000.0
     description: Initial weights are drawn uniformly from [-init_scale, init_scale].
     default: 0.1
   episodes:
     type: integer
     minimum: 1
+    maximum: 1000
     description: 'Training episodes per fitness evaluation (mean return; default 2: see docs/decisions.md).'
     default: 2
   nsteps:
     type: integer
     minimum: 0
+    maximum: 10000000
     description: Step limit per episode (Algorithm 1's nsteps; 0 = the env's own time limit).
     default: 0
   max_env_steps:
     type: integer
     minimum: 0
+    maximum: 1000000000000
     description: 'Budget: stop after this many training env steps.'
     default: 3000000
   max_generations:
     type: integer
     minimum: 0
+    maximum: 1000000000
     description: 'Budget: stop after this many generations (0 = no limit).'
     default: 0
   validate_every:
     type: integer
     minimum: 1
+    maximum: 1000000000
     description: 'Score the generation''s best and CMA-ES''s mean on the validation seeds every this many
       generations; the best of them is the incumbent (default 10: validation then costs about a fifth
       of the training steps; see docs/decisions.md).'
@@ -241,11 +255,13 @@ properties:
   val_episodes:
     type: integer
     minimum: 1
+    maximum: 100000
     description: Validation episodes (fixed seeds, disjoint from others).
     default: 30
   test_episodes:
     type: integer
     minimum: 1
+    maximum: 100000
     description: Held-out test episodes for the final incumbent.
     default: 100
   solve_threshold:
@@ -285,6 +301,7 @@ properties:
     - const: 0
     - type: integer
       minimum: 1
+      maximum: 10000000
     description: 'Training episodes only: end an episode when the hull has not moved forward past its
       furthest point for this many steps (0 = never; BipedalWalker only).'
     default: 0
@@ -298,5 +315,6 @@ properties:
   checkpoint_every:
     type: integer
     minimum: 1
+    maximum: 1000000000
     description: Write a checkpoint every this many generations.
     default: 10

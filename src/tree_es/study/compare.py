@@ -73,10 +73,19 @@ def compare_runs(
 
 def command(args: Any) -> int:
     """`tree-es compare RUN... --out DIR`: the results table on stdout, the figures into DIR."""
+    from .. import safeio
     from ..cli import printable_lines
     from ..config import ConfigError
     from .figures import FigureOptions
 
+    st = safeio.lstat(args.out)
+    if st is not None and not safeio.is_folder(args.out):
+        raise ConfigError(f"--out {args.out}: is a {safeio.kind(st.st_mode)}, not a folder; choose another --out")
+    if safeio.is_run_folder(args.out):
+        raise ConfigError(
+            f"--out {args.out}: is a run folder, whose files are published together; choose another --out"
+        )
+    safeio.refuse_inside_run_folder(args.out, "--out", "choose another --out")
     try:
         table, written = compare_runs(args.runs, args.out, FigureOptions(grid_points=args.grid_points, reps=args.reps))
     except ValueError as err:
