@@ -11,6 +11,7 @@ import pytest
 
 from tree_es import search
 from tree_es.config import TrainConfig
+from tree_es.optimizer import grown_covariance
 from tree_es.records import WALL_COLUMNS
 from tree_es.search import load_checkpoint, train
 
@@ -128,7 +129,7 @@ def test_warm_growth_carries_the_search_distribution_over() -> None:
     old_cov = state.opt.distribution()
     model = state.model.copy()
     source, group = model.grow(np.random.default_rng(0))
-    new_cov = search._warm_covariance(state.opt.distribution(), source, group)
+    new_cov = grown_covariance(state.opt.distribution(), source, group)
     kept = np.flatnonzero(group == 0)
     np.testing.assert_array_equal(new_cov[np.ix_(kept, kept)], old_cov[np.ix_(source[kept], source[kept])])
     for g in (1, 2):  # copies carry their source's block and no correlation with the rest
@@ -211,7 +212,7 @@ def test_warm_growth_of_a_single_leaf_gives_the_fresh_root_the_mean_variance() -
     old = opt.distribution()
     assert old is not None
     source, group = model.grow(np.random.default_rng(1))
-    cov = search._warm_covariance(old, source, group)
+    cov = grown_covariance(old, source, group)
     fresh = np.flatnonzero(source < 0)
     assert cov is not None and fresh.size == 3  # the new root split: 2 coefficients and a bias
     np.testing.assert_allclose(np.diag(cov)[fresh], np.mean(np.diag(old)), rtol=1e-12)

@@ -26,7 +26,9 @@ from tree_es import search
 from tree_es.config import TrainConfig
 from tree_es.fitness import PURPOSES, Episodes
 from tree_es.models import model_from_dict
+from tree_es.optimizer import grown_covariance
 from tree_es.policy import Adapter
+from tree_es.signals import SignalFlag
 
 PURPOSE_OF = {code: name for name, code in PURPOSES.items()}
 OBS = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float64)
@@ -752,7 +754,7 @@ def test_warm_growth_restarts_cma_with_the_carried_distribution() -> None:
     shadow = copy.deepcopy(state)  # the same growth on a copy gives the expected distribution
     shadow.model.set_weights(shadow.current_best[0])
     source, group = shadow.model.grow(shadow.growth_rng, init_scale=config.init_scale)
-    expected = search._warm_covariance(shadow.opt.distribution(), source, group)
+    expected = grown_covariance(shadow.opt.distribution(), source, group)
     assert search._grow_or_restart(config, ev, state) is True
     np.testing.assert_array_equal(state.model.get_weights(), shadow.model.get_weights())
     np.testing.assert_array_equal(np.asarray(state.opt.mean), shadow.model.get_weights())
@@ -963,12 +965,12 @@ def test_training_backend_looks_for_envpool_only_when_it_is_asked_for(
 
 
 def test_warm_covariance_is_none_without_a_distribution() -> None:
-    assert search._warm_covariance(None, np.array([0, 1, -1]), np.array([0, 0, 1])) is None
+    assert grown_covariance(None, np.array([0, 1, -1]), np.array([0, 0, 1])) is None
 
 
 def test_the_first_signal_sets_the_flag_and_the_second_gives_up() -> None:
     called: list[bool] = []
-    flag = search._SignalFlag(lambda: called.append(True))
+    flag = SignalFlag(lambda: called.append(True))
     try:
         flag._handle(15, None)
     except KeyboardInterrupt:  # as a test failure, not as an interrupted pytest
@@ -1132,3 +1134,13 @@ def test_a_growth_restart_keeps_the_step_size_with_growth_restart_sigma() -> Non
     assert cov is not None
     np.testing.assert_array_equal(cov, np.diag(np.diag(cov)))  # a fresh covariance: no correlations
     np.testing.assert_allclose(np.diag(cov), sigma**2, rtol=1e-3)
+
+
+def test_a_signal_during_validation_finishes_the_generation() -> None:
+    config, ev, state = setup(validate_every=1)
+    step(config, ev, state)
+    ev.abort["validation"] = "signal"  # arrives after CMA-ES was told: the validation is redone
+    row = step(config, ev, state)
+    assert row is not None and row["generation"] == 2 and not math.isnan(row["val_score"])
+    assert ev.purposes() == ["train", "validation", "train", "validation", "validation"]
+    assert [r["generation"] for r in state.log] == [1, 2]

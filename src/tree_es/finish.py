@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable
     from pathlib import Path
 
-    from .search import State
+    from .state import State
 
 
 def scaling_of(config: TrainConfig) -> str:

@@ -147,6 +147,28 @@ class CMA:
         return np.diag(stds**2) if stds.ndim == 1 and stds.size else None
 
 
+def grown_covariance(cov: np.ndarray | None, source: np.ndarray, group: np.ndarray) -> np.ndarray | None:
+    """The old search distribution (sigma^2 C) carried over to the grown coordinates.
+
+    Kept coordinates keep their covariance block; each copied node gets a copy of its
+    source's block, uncorrelated with the rest (a block-diagonal of principal submatrices
+    of a positive definite matrix is positive definite). Fresh weights get the mean variance.
+    """
+    if cov is None:
+        return None
+    n = len(source)
+    out = np.zeros((n, n))
+    fresh_var = float(np.mean(np.diag(cov)))
+    for g in np.unique(group):
+        idx = np.flatnonzero(group == g)
+        src = source[idx]
+        known = src >= 0
+        ii, ss = idx[known], src[known]
+        out[np.ix_(ii, ii)] = cov[np.ix_(ss, ss)]
+        out[idx[~known], idx[~known]] = fresh_var
+    return out
+
+
 @dataclass
 class Restarts:
     """The population and step size of each start of one run: `next` for a restart that is

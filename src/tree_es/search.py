@@ -23,10 +23,9 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import math
-import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,18 +38,16 @@ from .finish import finish, scaling_of
 from .fitness import Aborted, Evaluator, episode_seeds, fitness, shaping
 from .models import build_model
 from .normalize import RunningStats, fold
-from .optimizer import CMA, Restarts
+from .optimizer import CMA, Restarts, grown_covariance
 from .policy import env_spec_info, solve_threshold
 from .progress import RunProgress, progress_period
 from .records import part_path, remove_stale_parts
+from .signals import Interrupted, SignalFlag
+from .state import State
 from .validate import RunLock, check_out_name, check_resources, check_run_paths
 
 #: stand-in fitness CMA-ES is told for individuals hit by non-finite rewards/observations
 WORST = -1e300
-
-
-class Interrupted(RuntimeError):
-    """Training stopped on SIGTERM/SIGINT after writing a checkpoint."""
 
 
 def _stream(config: TrainConfig, name: str, index: int = 0) -> np.random.Generator:
@@ -64,38 +61,6 @@ def _cma(
 ) -> CMA:
     """CMA-ES's start number `start` of the run (its sampler's own stream)."""
     return CMA(x0, sigma, popsize, _stream(config, "cma", start), config.optimizer_settings(), covariance)
-
-
-@dataclass
-class State:
-    """Everything the loop needs to continue; pickled into checkpoints."""
-
-    generation: int
-    opt: CMA
-    model: Any
-    growth_rng: np.random.Generator
-    schedule: Restarts
-    restart_rng: np.random.Generator
-    restarts: int = 0
-    inc_stall: int = 0  # generations since the incumbent improved or CMA-ES (re)started
-    growths: int = 0
-    incumbent: dict | None = None  # {"model": dict, "val": float, "generation": int}
-    current_best: tuple | None = None  # (weights, val) of the current shape
-    ref_score: float = -math.inf
-    stall: int = 0
-    best_so_far: float = -math.inf
-    env_steps: int = 0
-    val_env_steps: int = 0
-    evaluations: int = 0
-    wall: float = 0.0
-    nonfinite: int = 0
-    solved_steps: int | None = None
-    solved_wall: float | None = None
-    solved_generation: int | None = None
-    confidently_solved: bool = False  # validation mean - 1 SE >= threshold
-    stop_reason: str | None = None
-    log: list = field(default_factory=list)
-    obs_stats: RunningStats | None = None  # obs_scaling running: what the weights are read against
 
 
 # ---- checkpoints (tree_es.checkpoint) -----------------------------------------------------------
@@ -123,45 +88,6 @@ def _start(
                 f"{str(err).split('; move ')[0]}; moved it to {moved} and starting fresh", file=sys.stderr, flush=True
             )
     return _initial_state(config, evaluator), None
-
-
-class _SignalFlag:
-    """Turns SIGTERM/SIGINT into a flag the loop checks between generations, and calls
-    `on_signal` (the evaluator's stop, which aborts a running generation at its next step)."""
-
-    def __init__(self, on_signal: Any = None) -> None:
-        self.signum: int | None = None
-        self.previous: dict[int, Any] = {}
-        self.on_signal = on_signal
-
-    def __enter__(self) -> _SignalFlag:
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            try:
-                self.previous[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not in the main thread
-                pass
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self.signum is not None:  # second signal: give up at once
-            raise KeyboardInterrupt
-        self.signum = signum
-        if self.on_signal is not None:
-            self.on_signal()
-
-    def raise_if_set(self) -> None:
-        """Raise `Aborted("signal")` if a signal came (a point where stopping loses nothing)."""
-        if self.signum is not None:
-            raise Aborted("signal")
-
-    def check(self, where: str) -> None:
-        """Raise `Interrupted` (its message: the signal and `where`) if a signal came."""
-        if self.signum is not None:
-            raise Interrupted(f"stopped by signal {self.signum} {where}")
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self.previous.items():
-            signal.signal(sig, handler)
 
 
 # ---- the loop ----------------------------------------------------------------------------------
@@ -199,11 +125,26 @@ def _raw(state: State, weights: np.ndarray) -> np.ndarray:
     return fold(state.model.layout(), weights, state.obs_stats.mean, state.obs_stats.std)
 
 
+def _completed(evaluator: Evaluator, *args: Any, **kwargs: Any) -> Any:
+    """`evaluator.episodes` run to its end even when a signal arrives: a generation's
+    validation and growth come after CMA-ES was told, so they cannot be rolled back; the
+    signal is remembered (`_SignalFlag`) and the loop stops once the generation is whole."""
+    while True:
+        try:
+            return evaluator.episodes(*args, **kwargs)
+        except Aborted as stop:
+            if stop.reason != "signal":
+                raise
+            control = getattr(evaluator, "control", None)
+            if control is not None and hasattr(control, "clear"):
+                control.clear()
+
+
 def _validate(config: TrainConfig, evaluator: Evaluator, state: State, candidates: np.ndarray) -> float:
     """Score candidates on the validation seeds; update the incumbent and the shape's best."""
     seeds = episode_seeds(config.seed, "validation", 0, config.val_episodes)
     raw = _raw(state, candidates)
-    ep = evaluator.episodes(state.model.layout(), raw, seeds)
+    ep = _completed(evaluator, state.model.layout(), raw, seeds)
     state.val_env_steps += int(ep.lengths.sum())
     scores, _ = fitness(ep)
     i = int(np.argmax(scores))
@@ -219,28 +160,6 @@ def _validate(config: TrainConfig, evaluator: Evaluator, state: State, candidate
     return val
 
 
-def _warm_covariance(cov: np.ndarray | None, source: np.ndarray, group: np.ndarray) -> np.ndarray | None:
-    """The old search distribution (sigma^2 C) carried over to the grown coordinates.
-
-    Kept coordinates keep their covariance block; each copied node gets a copy of its
-    source's block, uncorrelated with the rest (a block-diagonal of principal submatrices
-    of a positive definite matrix is positive definite). Fresh weights get the mean variance.
-    """
-    if cov is None:
-        return None
-    n = len(source)
-    out = np.zeros((n, n))
-    fresh_var = float(np.mean(np.diag(cov)))
-    for g in np.unique(group):
-        idx = np.flatnonzero(group == g)
-        src = source[idx]
-        known = src >= 0
-        ii, ss = idx[known], src[known]
-        out[np.ix_(ii, ii)] = cov[np.ix_(ss, ss)]
-        out[idx[~known], idx[~known]] = fresh_var
-    return out
-
-
 def _grow_or_restart(config: TrainConfig, evaluator: Evaluator, state: State) -> bool:
     """Grow the tree from its shape's best weights and restart CMA-ES, or just restart (with
     the population and step size of the restart schedule); True if it grew."""
@@ -252,7 +171,7 @@ def _grow_or_restart(config: TrainConfig, evaluator: Evaluator, state: State) ->
         leaf_index = None
         if config.growth == "visits":
             seeds = episode_seeds(config.seed, "validation", 0, config.val_episodes)
-            ep = evaluator.episodes(state.model.layout(), _raw(state, weights[None, :]), seeds, count=True)
+            ep = _completed(evaluator, state.model.layout(), _raw(state, weights[None, :]), seeds, count=True)
             state.val_env_steps += int(ep.lengths.sum())
             assert ep.counts is not None  # count=True
             counts = ep.counts[0]
@@ -260,7 +179,7 @@ def _grow_or_restart(config: TrainConfig, evaluator: Evaluator, state: State) ->
             leaf_index = max(leaves, key=lambda i: (counts[i], -i))
         source, group = state.model.grow(state.growth_rng, leaf_index=leaf_index, init_scale=config.init_scale)
         if config.growth_restart == "warm":
-            warm_cov = _warm_covariance(state.opt.distribution(), source, group)
+            warm_cov = grown_covariance(state.opt.distribution(), source, group)
         weights = state.model.get_weights()
         if state.current_best is not None:  # growth keeps the function, hence the score
             state.current_best = (weights.copy(), state.current_best[1])
@@ -469,7 +388,7 @@ def train(
     check_out_name(out_dir)  # the default checkpoint is named after it
     ckpt = Path(checkpoint_path) if checkpoint_path else out_dir.with_name(out_dir.name + ".checkpoint.pkl")
     again = "run the same command again" + (" without --fresh" if fresh else "") + " to resume"
-    with _SignalFlag() as flag:  # a signal before the loop is acted on at the next check
+    with SignalFlag() as flag:  # a signal before the loop is acted on at the next check
         info = env_spec_info(config.env, config.env_kwargs, config.wrappers)  # before anything is written
         threshold = solve_threshold(config.env, config.solve_threshold)
         # running normalization lives in the weights (normalize.fold): the runners see raw observations
@@ -496,42 +415,70 @@ def train(
         flag.on_signal = evaluator.control.stop
         try:
             flag.check("before training started; nothing was written")
-            state, resumed_from = _start(config, evaluator, ckpt, fresh, on_mismatch)
-            # a finished run stays whole until the new one replaces it: live files beside it
-            live_dir = part_path(out_dir, "live") if (out_dir / "run.json").exists() else out_dir
-            t0 = time.perf_counter()
-            live = RunProgress(live_dir, config, state.log, every=progress_period(progress))
-            with live:
-                while _budget_left(config, state):
-                    try:
-                        row = _generation(config, evaluator, state, threshold, t0)
-                    except Aborted:  # a signal mid-generation: the state is as before it
-                        row = None
-                    if row is not None:
-                        state.log.append(row)
-                        live.update(row)  # log.csv row, progress line or bar, progress.json
-                    if flag.signum is not None or state.generation % config.checkpoint_every == 0:
-                        state.wall += time.perf_counter() - t0
-                        t0 = time.perf_counter()
-                        save_checkpoint(ckpt, config, state)
-                    if flag.signum is not None:
-                        raise Interrupted(
-                            f"stopped by signal {flag.signum} after generation {state.generation}; "
-                            f"checkpoint {ckpt}; {again}"
-                        )
-            state.wall += time.perf_counter() - t0
-            try:  # the search is done: whatever stops the test or the write keeps it in a checkpoint
-                record = finish(config, evaluator, state, out_dir, threshold, workers, resumed_from, flag.raise_if_set)
-            except BaseException:
-                with contextlib.suppress(Exception):
-                    save_checkpoint(ckpt, config, state)
-                flag.check(f"during the final test episodes or write, after the search; checkpoint {ckpt}; {again}")
-                raise
-            live.done()
-            if live_dir != out_dir:
-                safeio.remove_folder(live_dir)
-            ckpt.unlink(missing_ok=True)
+            run = _Run(config, evaluator, flag, ckpt, again)
+            return run.search_and_finish(out_dir, threshold, workers, fresh, on_mismatch, progress)
         finally:
             evaluator.close()
             lock.release()
-    return record
+
+
+@dataclass
+class _Run:
+    """One call of `train` once its checks passed and its folder is locked."""
+
+    config: TrainConfig
+    evaluator: Evaluator
+    flag: SignalFlag
+    ckpt: Path
+    again: str  # how to resume, for the messages
+
+    def search_and_finish(
+        self, out_dir: Path, threshold: float, workers: int, fresh: bool, on_mismatch: str, progress: bool | float
+    ) -> dict[str, Any]:
+        """The loop from the checkpoint (or the start) to the budget's end, then `finish`."""
+        config, ckpt = self.config, self.ckpt
+        state, resumed_from = _start(config, self.evaluator, ckpt, fresh, on_mismatch)
+        # a finished run stays whole until the new one replaces it: live files beside it
+        live_dir = part_path(out_dir, "live") if (out_dir / "run.json").exists() else out_dir
+        live = RunProgress(live_dir, config, state.log, every=progress_period(progress))
+        with live:
+            self.loop(state, threshold, live)
+        try:  # the search is done: whatever stops the test or the write keeps it in a checkpoint
+            record = finish(
+                config, self.evaluator, state, out_dir, threshold, workers, resumed_from, self.flag.raise_if_set
+            )
+        except BaseException:
+            with contextlib.suppress(Exception):
+                save_checkpoint(ckpt, config, state)
+            self.flag.check(
+                f"during the final test episodes or write, after the search; checkpoint {ckpt}; {self.again}"
+            )
+            raise
+        live.done()
+        if live_dir != out_dir:
+            safeio.remove_folder(live_dir)
+        ckpt.unlink(missing_ok=True)
+        return record
+
+    def loop(self, state: State, threshold: float, live: RunProgress) -> None:
+        """Generations until the budget is spent; checkpoints, and `Interrupted` on a signal."""
+        config, flag = self.config, self.flag
+        t0 = time.perf_counter()
+        while _budget_left(config, state):
+            try:
+                row = _generation(config, self.evaluator, state, threshold, t0)
+            except Aborted:  # a signal mid-generation: the state is as before it
+                row = None
+            if row is not None:
+                state.log.append(row)
+                live.update(row)  # log.csv row, progress line or bar, progress.json
+            if flag.signum is not None or state.generation % config.checkpoint_every == 0:
+                state.wall += time.perf_counter() - t0
+                t0 = time.perf_counter()
+                save_checkpoint(self.ckpt, config, state)
+            if flag.signum is not None:
+                raise Interrupted(
+                    f"stopped by signal {flag.signum} after generation {state.generation}; "
+                    f"checkpoint {self.ckpt}; {self.again}"
+                )
+        state.wall += time.perf_counter() - t0
