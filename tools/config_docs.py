@@ -68,7 +68,7 @@ def columns_markdown() -> str:
             shown = s.show(s.default if column in TABLE_ONLY else getattr(defaults, column))
             default = f"`{shown}`" if shown else "empty"
         meaning = s.doc + (f" In the table: {s.cell}." if s.cell else "")
-        if set(s.models) != {"tree", "linear", "mlp"}:
+        if s.models is not None:
             meaning += f" Used by: {', '.join(s.models)}."
         lines.append(f"| `{column}` | {s.allowed().replace('|', '/')} | {default} | {meaning.replace('|', '/')} |")
     return "\n".join(lines)

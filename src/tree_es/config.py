@@ -21,6 +21,7 @@ from functools import cache
 from typing import Any, Literal
 
 from .optimizer import Settings
+from .spec import ConfigError, Spec
 
 Model = Literal["tree", "linear", "mlp"]
 Leaf = Literal["constant", "linear", "perceptron"]
@@ -44,7 +45,6 @@ RESTARTS: tuple[str, ...] = typing.get_args(Restart)
 WRAPPERS: tuple[str, ...] = typing.get_args(Wrapper)
 TREE: tuple[str, ...] = ("tree",)
 
-TRUE, FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
 NAN_IS_NULL: tuple[str, ...] = ("solve_threshold", "fall_penalty")
 """Float fields whose nan ("the environment's own") is null in JSON."""
@@ -93,10 +93,6 @@ MIN_SIGMA = 1e-12  # a step size below this does not move doubles of order 1
 MAX_SEED = 2**63 - 1  # seeds are 64-bit integers (numpy's SeedSequence entropy)
 
 
-class ConfigError(ValueError):
-    """A configuration value is wrong; the message names the key and what is allowed."""
-
-
 def setting(
     doc: str,
     default: Any = dataclasses.MISSING,
@@ -106,7 +102,7 @@ def setting(
     gt: float | None = None,
     le: float | None = None,
     special: dict[Any, str] | None = None,
-    models: tuple[str, ...] = MODELS,
+    models: tuple[str, ...] | None = None,
     hyper: int | None = None,
     column: bool = True,
     cell: str = "",
@@ -471,203 +467,6 @@ class TrainConfig:
         return hash(self.fingerprint())
 
 
-# ---- what a field accepts ---------------------------------------------------------------
-@dataclass(frozen=True)
-class Spec:
-    """What one setting accepts, derived from its annotation and metadata.
-
-    `kind` is one of int, float, bool, choice, text, json (a dict), sizes (tuple of ints),
-    names (tuple of choices), name (text that names a folder: matching `pattern`, and never
-    `/` or `..` nor over `max_len` bytes whatever the pattern). Table columns that are not
-    TrainConfig fields (experiment, seeds) are Specs too (tree_es.experiments).
-    """
-
-    name: str
-    kind: str
-    doc: str = ""
-    default: Any = None
-    choices: tuple[str, ...] = ()
-    ge: float | None = None
-    gt: float | None = None
-    le: float | None = None
-    special: dict[Any, str] = dataclasses.field(default_factory=dict)
-    models: tuple[str, ...] = MODELS
-    hyper: int | None = None
-    column: bool = True
-    cell: str = ""
-    pattern: str | None = None
-    max_len: int | None = None
-
-    # -- words ------------------------------------------------------------------------
-    def allowed(self) -> str:
-        """What the setting accepts, in words (the bound that `problem` enforces)."""
-        if self.kind == "choice":
-            return "one of " + ", ".join(self.choices)
-        if self.kind == "names":
-            return "names from " + ", ".join(self.choices) + " (comma-separated), or nothing"
-        if self.kind == "bool":
-            return "true or false"
-        if self.kind == "json":
-            return "a JSON object"
-        if self.kind == "sizes":
-            return "positive integer sizes such as 16 or 16,16" + (f", each <= {_num(self.le)}" if self.le else "")
-        if self.kind == "text":
-            return "text matching " + self.pattern if self.pattern else "non-empty text"
-        if self.kind == "name":
-            return (
-                f"a name matching {self.pattern}, without / or .., of at most {self.max_len} characters "
-                "(the file names made from it stay under 255 bytes)"
-            )
-        noun = "an integer" if self.kind == "int" else "a finite number"
-        bounds = [f"{op} {_num(v)}" for op, v in ((">=", self.ge), (">", self.gt), ("<=", self.le)) if v is not None]
-        text = noun + (" " + " and ".join(bounds) if bounds else "")
-        extra = [f"{'empty' if _isnan(v) else _num(v)} ({meaning})" for v, meaning in self.special.items()]
-        return " or ".join([*extra, text]) if extra else text
-
-    # -- checks -----------------------------------------------------------------------
-    def normalize(self, value: Any) -> Any:
-        """Lists as tuples (JSON has no tuples); everything else unchanged."""
-        if self.kind in ("sizes", "names") and isinstance(value, list):
-            return tuple(value)
-        return value
-
-    def problem(self, value: Any) -> str | None:
-        """Why `value` is not allowed ("expected ..., got ..."), or None if it is."""
-        if self._ok(value):
-            return None
-        return f"expected {self.allowed()}, got {value!r}"
-
-    def _ok(self, value: Any) -> bool:
-        if any(_same(value, v) for v in self.special):
-            return True
-        kind = self.kind
-        if kind == "choice":
-            return isinstance(value, str) and value in self.choices
-        if kind == "names":
-            return isinstance(value, tuple) and all(isinstance(v, str) and v in self.choices for v in value)
-        if kind == "bool":
-            return isinstance(value, bool)
-        if kind == "json":
-            return isinstance(value, dict) and all(isinstance(k, str) for k in value)
-        if kind == "sizes":
-            top = math.inf if self.le is None else self.le
-            return isinstance(value, tuple) and bool(value) and all(_is_int(v) and 1 <= v <= top for v in value)
-        if kind in ("text", "name"):
-            import re
-
-            return (
-                isinstance(value, str)
-                and bool(value.strip())
-                and (self.pattern is None or re.fullmatch(self.pattern, value) is not None)
-                and (kind == "text" or ("/" not in value and ".." not in value and "\0" not in value))
-                and (self.max_len is None or len(value.encode()) <= self.max_len)
-            )
-        if kind == "int" and not _is_int(value):
-            return False
-        if kind == "float" and not (_is_real(value) and math.isfinite(value)):
-            return False
-        return (
-            (self.ge is None or value >= self.ge)
-            and (self.gt is None or value > self.gt)
-            and (self.le is None or value <= self.le)
-        )
-
-    # -- text in ----------------------------------------------------------------------
-    def parse(self, text: str) -> Any:
-        """A table cell's or command-line value's text as the setting's type.
-
-        Raises ValueError saying why; the bounds are checked by `problem`, not here.
-        """
-        text = text.strip()
-        kind = self.kind
-        if kind == "int":
-            try:
-                return int(text)
-            except ValueError:
-                try:
-                    value = float(text)  # accept 1.5e6 for budgets
-                except ValueError:
-                    raise ValueError(f"{text!r} is not an integer") from None
-                if not value.is_integer():
-                    raise ValueError(f"{text!r} is not a whole number") from None
-                return int(value)
-        if kind == "float":
-            if text == "" and any(_isnan(v) for v in self.special):
-                return math.nan
-            try:
-                return float(text)
-            except ValueError:
-                raise ValueError(f"{text!r} is not a number") from None
-        if kind == "bool":
-            low = text.lower()
-            if low in TRUE or low in FALSE:
-                return low in TRUE
-            raise ValueError(f"{text!r} is not true or false")
-        if kind == "json":
-            return parse_env_kwargs(text, "")
-        if kind == "sizes":
-            try:
-                return tuple(int(s) for s in text.replace(" ", "").split(","))
-            except ValueError:
-                raise ValueError(f"{text!r} is not comma-separated integers") from None
-        if kind == "names":
-            return tuple(s.strip() for s in text.split(",") if s.strip())
-        return text
-
-    def show(self, value: Any) -> str:
-        """A value as a table cell or command-line value writes it (the inverse of `parse`)."""
-        if self.kind == "json":
-            return json.dumps(value, sort_keys=True) if value else ""
-        if self.kind in ("sizes", "names"):
-            return ",".join(map(str, value))
-        if self.kind == "bool":
-            return "true" if value else "false"
-        if _isnan(value):
-            return ""
-        return str(value)
-
-    # -- schema -----------------------------------------------------------------------
-    def json_schema(self) -> dict[str, Any]:
-        """The JSON-schema property of the setting (a parsed table row's value)."""
-        kind = self.kind
-        if kind == "choice":
-            prop: dict[str, Any] = {"type": "string", "enum": list(self.choices)}
-        elif kind == "names":
-            prop = {"type": "array", "items": {"type": "string", "enum": list(self.choices)}}
-        elif kind == "bool":
-            prop = {"type": "boolean"}
-        elif kind == "json":
-            prop = {"type": "object"}
-        elif kind == "sizes":
-            item = {"type": "integer", "minimum": 1, **({"maximum": self.le} if self.le is not None else {})}
-            prop = {"type": "array", "minItems": 1, "items": item}
-        elif kind in ("text", "name"):
-            prop = {"type": "string", "minLength": 1}
-            if self.max_len is not None:
-                prop["maxLength"] = self.max_len
-            if self.pattern:
-                prop["pattern"] = self.pattern
-            if kind == "name":
-                prop["not"] = {"pattern": "/|\\.\\."}
-        else:
-            prop = {"type": "integer" if kind == "int" else "number"}
-            for key, value in (("minimum", self.ge), ("exclusiveMinimum", self.gt), ("maximum", self.le)):
-                if value is not None:
-                    prop[key] = value
-            specials = [v for v in self.special if not _isnan(v)]
-            if specials or any(_isnan(v) for v in self.special):
-                alternatives = [{"const": v} for v in specials]
-                if any(_isnan(v) for v in self.special):
-                    alternatives.append({"type": "null"})
-                prop = {"anyOf": [*alternatives, prop]}
-        text = self.doc + (f" In the table: {self.cell}." if self.cell else "")
-        if text:
-            prop["description"] = text
-        if self.models != MODELS:
-            prop["x-models"] = list(self.models)
-        return prop
-
-
 @cache
 def specs() -> dict[str, Spec]:
     """Field name -> Spec of every TrainConfig field, in declaration order."""
@@ -708,7 +507,8 @@ def hyperparameters() -> tuple[str, ...]:
 
 def applies(name: str, model: str) -> bool:
     """Whether a field matters to runs of `model` (tables write -- where it does not)."""
-    return model in specs()[name].models
+    models = specs()[name].models
+    return models is None or model in models
 
 
 def field_docs() -> dict[str, str]:
@@ -741,25 +541,3 @@ def parse_env_kwargs(text: Any, where: str = "env_kwargs") -> dict:
     if not isinstance(value, dict):
         raise ConfigError(f'{prefix}env_kwargs must be a JSON object such as {{"hardcore": true}}, got {text!r}')
     return value
-
-
-def _num(value: float) -> str:
-    return str(int(value)) if float(value).is_integer() else repr(value)
-
-
-def _isnan(value: Any) -> bool:
-    return isinstance(value, float) and math.isnan(value)
-
-
-def _same(value: Any, special: Any) -> bool:
-    if _isnan(special):
-        return _isnan(value)
-    return type(value) is type(special) and value == special
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
