@@ -51,8 +51,8 @@ from tree_es import fitness
 from tree_es.compiled import TreeLayout
 from tree_es.config import TrainConfig
 from tree_es.fitness import Evaluator, episode_seeds
+from tree_es.modelfile import load_model
 from tree_es.policy import make_env
-from tree_es.records import load_model
 from tree_es.runners.envpool import step_calls
 from tree_es.runners.gym import GymRunner
 from tree_es.runners.lockstep import RowSource

@@ -50,9 +50,10 @@ def write_fake_run(
     `validated`: the generations that validated (default the first and the last, as a run
     that ends on its budget does), each costing `val_steps` validation env steps.
     """
+    from tree_es.modelfile import model_record
     from tree_es.models import build_model
     from tree_es.policy import Adapter, make_env
-    from tree_es.records import LOG_COLUMNS, csv_text, json_text, model_record, write_run_folder
+    from tree_es.records import LOG_COLUMNS, csv_text, json_text, write_run_folder
 
     config = TrainConfig(env=env, env_kwargs=env_kwargs or {}, model=model, leaf=leaf, seed=seed, **config_kw)
     folder = Path(folder)

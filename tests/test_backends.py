@@ -39,7 +39,7 @@ def test_envpool_trains_and_gymnasium_tests(tmp_path: Path) -> None:
     assert saved["test_backend"] == "gymnasium"
     # the test episodes are gymnasium's: re-running the saved tree on gymnasium gives them back
     from tree_es.fitness import Evaluator, episode_seeds
-    from tree_es.records import load_model
+    from tree_es.modelfile import load_model
 
     model, meta = load_model(tmp_path / "run" / "tree.json")
     with Evaluator("CartPole-v1", {}) as ev:

@@ -14,7 +14,7 @@ import pytest
 from tree_es.compiled import TreeLayout
 from tree_es.config import ConfigError
 from tree_es.fitness import Aborted, Evaluator, episode_seeds
-from tree_es.records import load_model
+from tree_es.modelfile import load_model
 from tree_es.runners import make_runner
 from tree_es.tree import Tree
 

@@ -11,9 +11,10 @@ import pytest
 
 from tree_es.fitness import Evaluator, episode_seeds
 from tree_es.functions import Constant, Linear
+from tree_es.modelfile import model_record
 from tree_es.models import MLPModel, TreeModel
 from tree_es.policy import Adapter, make_env
-from tree_es.records import model_record, record_digest, write_json
+from tree_es.records import record_digest, write_json
 from tree_es.study import interpret as it
 from tree_es.tree import Node, Tree
 

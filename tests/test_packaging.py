@@ -13,7 +13,7 @@ from importlib import metadata
 from pathlib import Path
 
 import tree_es
-from tree_es.records import package_fingerprint, setup_summary, source_fingerprint
+from tree_es.provenance import package_fingerprint, setup_summary, source_fingerprint
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())

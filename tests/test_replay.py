@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from test_interpret import cart_tree, meta_of
 
+from tree_es.modelfile import Agent
 from tree_es.models import TreeModel
-from tree_es.records import Agent
 from tree_es.study.replay import evenly_spaced, leaf_paths, replay
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")

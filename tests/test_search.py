@@ -145,7 +145,7 @@ def test_warm_growth_carries_the_search_distribution_over() -> None:
 def test_obs_scaling_reaches_the_policy(tmp_path: Path) -> None:
     import numpy as np
 
-    from tree_es.records import load_agent
+    from tree_es.modelfile import load_agent
 
     base = dict(
         env="LunarLander-v3",
@@ -171,7 +171,7 @@ def test_pruned_tree_returns_exactly_the_test_returns(tmp_path: Path) -> None:
 
     from tree_es.compiled import TreeLayout
     from tree_es.fitness import Evaluator, episode_seeds
-    from tree_es.records import load_model
+    from tree_es.modelfile import load_model
     from tree_es.tree import prune_unvisited
 
     cfg = TrainConfig(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tree_es.fitness import Evaluator
-from tree_es.records import load_model
+from tree_es.modelfile import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "results" / "runs" / "walker_tree_linear" / "seed100"

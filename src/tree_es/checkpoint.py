@@ -15,7 +15,7 @@ a random per-user secret, `~/.config/tree-es/checkpoint.key` (or under $XDG_CONF
 or the file named by $TREE_ES_KEY_FILE), created on first use with mode 0600, and shared
 by every job that sees the same home folder (SLURM nodes). A file whose HMAC does not
 verify (planted, corrupted, or from another account) is refused before a byte of its
-payload is unpickled; so is one written by other code (`records.package_fingerprint`) or
+payload is unpickled; so is one written by other code (`provenance.package_fingerprint`) or
 for another config (named in the message, from the header alone).
 """
 
@@ -82,7 +82,7 @@ def _mac(key: bytes, header: dict[str, Any], payload: bytes) -> str:
 
 
 def _package() -> str:
-    from .records import package_fingerprint
+    from .provenance import package_fingerprint
 
     return package_fingerprint()
 

@@ -253,7 +253,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .fitness import Evaluator, episode_seeds
-    from .records import load_model, model_shape, read_run_record, write_csv
+    from .modelfile import load_model, model_shape
+    from .records import read_run_record, write_csv
     from .safeio import printable
     from .tree import TreeFormatError
 
@@ -306,7 +307,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _show(args: argparse.Namespace) -> int:
     from .export import export_dot, export_text
-    from .records import load_model
+    from .modelfile import load_model
     from .safeio import printable
     from .tree import prune_with_visits
 

@@ -16,8 +16,10 @@ import numpy as np
 from . import blas
 from .config import COURSE, WALK_SHARE, TrainConfig
 from .fitness import Evaluator, episode_seeds, shaping
+from .modelfile import model_record
 from .models import model_from_dict
-from .records import LOG_COLUMNS, csv_text, git_commit, json_text, machine, model_record, versions, write_run_folder
+from .provenance import git_commit, machine, versions
+from .records import LOG_COLUMNS, csv_text, json_text, write_run_folder
 from .tree import prune_unvisited
 
 if TYPE_CHECKING:

@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from tree_es.fitness import episode_seeds
-from tree_es.records import Agent, load_model, read_run_record
+from tree_es.modelfile import Agent, load_model
+from tree_es.records import read_run_record
 from tree_es.tree import Node, Tree, prune_unvisited
 
 from .replay import evenly_spaced, leaf_paths, replay

@@ -33,8 +33,9 @@ import pandas as pd
 
 from tree_es.export import equation, leaf_text
 from tree_es.fitness import episode_seeds
+from tree_es.modelfile import Agent, load_model
 from tree_es.policy import env_family
-from tree_es.records import Agent, load_model, read_run_record
+from tree_es.records import read_run_record
 from tree_es.tree import Node, Tree, prune_unvisited
 
 from .replay import replay

@@ -21,7 +21,7 @@ from ..tree import Tree
 
 
 class Agent(Protocol):
-    """What a replay needs of a policy; `tree_es.records.Agent` is one."""
+    """What a replay needs of a policy; `tree_es.modelfile.Agent` is one."""
 
     env_id: str
     env_kwargs: dict

@@ -185,7 +185,7 @@ def rollout_run(
     the strip's episode."""
     run = Path(run)
     if agent is None:
-        from ..records import load_agent
+        from ..modelfile import load_agent
 
         agent = load_agent(run / "tree.json")
     seed, logged = shown_episode(run, agent)

@@ -244,7 +244,7 @@ def node_count(n: int) -> str:
 
 def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
     """The best tree run of an environment (tree_es.study.aggregate.best_run) as a diagram."""
-    from ...records import load_model
+    from ...modelfile import load_model
     from ...tree import prune_with_visits
 
     run = best_run(data.summary, slug, trees_only=True)

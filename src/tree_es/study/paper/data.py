@@ -23,7 +23,8 @@ import numpy as np
 import pandas as pd
 
 from ...experiments import env_display, env_slug
-from ...records import read_run_record, setup_summary, versions
+from ...provenance import setup_summary, versions
+from ...records import read_run_record
 from .. import style
 from ..latex import MISSING, env_macro, isnan, label_macro, parse_kwargs
 
@@ -143,7 +144,7 @@ def hardware_info() -> dict[str, str]:
 
 def runs_setup(frame: pd.DataFrame) -> tuple[dict[str, str], dict[str, str]] | None:
     """Hardware and software of the machines the summary's runs trained on, from their
-    run.json files (`records.setup_summary`); None when no run records a machine."""
+    run.json files (`provenance.setup_summary`); None when no run records a machine."""
     paths = frame["path"].dropna() if "path" in frame.columns else pd.Series(dtype=str)
     records = []
     for folder in paths:
@@ -171,7 +172,7 @@ SOFTWARE = ("python", "numpy", "gymnasium", "cma", "snakemake", "tree-es")
 
 
 def software_versions() -> dict[str, str]:
-    """Versions of the packages the runs depend on (tree_es.records.versions) and Snakemake."""
+    """Versions of the packages the runs depend on (tree_es.provenance.versions) and Snakemake."""
     out = {k: v for k, v in versions().items() if v != "not installed"}
     try:
         out["snakemake"] = metadata.version("snakemake")
