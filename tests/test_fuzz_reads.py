@@ -224,7 +224,7 @@ def test_compare_status_and_evaluate_refuse_a_folder_whose_digests_fail(run: Pat
 
 
 def test_compare_refuses_the_same_folder_given_twice(run: Path) -> None:
-    err = _assert_refused(["compare", str(run), str(run.parent / ".." / "a" / "seed0"), "--out", str(run / "c")])
+    err = _assert_refused(["compare", str(run), str(run.parent / ".." / "a" / "seed0"), "--out", str(run.parent / "c")])
     assert "the same run folder as" in err and "given twice" in err
 
 
