@@ -86,14 +86,8 @@ def _add_allow_import(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of `tree-es` (all subcommands)."""
-    from . import __version__
-
-    parser = _Parser(prog="tree-es", description="Interpretable binary-tree policies trained with CMA-ES.")
-    parser.add_argument("--version", action="version", version=f"tree-es {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
+def _add_train(sub: Any) -> None:
+    """The `train` subcommand."""
     t = sub.add_parser(
         "train",
         help="train one run and write its folder",
@@ -129,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_allow_import(t)
     _add_train_options(t)
 
+
+def _add_evaluate(sub: Any) -> None:
+    """The `evaluate` subcommand."""
     e = sub.add_parser(
         "evaluate",
         help="score a trained model on held-out episodes",
@@ -141,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--csv", type=Path, default=None, help="also write one row per episode here")
     _add_allow_import(e)
 
+
+def _add_show_and_status(sub: Any) -> None:
+    """The `show` and `status` subcommands: a model file, run folders."""
     s = sub.add_parser(
         "show",
         help="print a trained tree as text (or DOT)",
@@ -164,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
         "paths", type=Path, nargs="*", default=[Path("results")], help="folders to search (default: results)"
     )
 
+
+def _add_retrain_and_compare(sub: Any) -> None:
+    """The `retrain` and `compare` subcommands: finished run folders."""
     r = sub.add_parser(
         "retrain",
         help="retrain a finished run from its run.json and compare the files",
@@ -185,6 +188,18 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", type=Path, default=Path("compare"), help="folder for the figures (default: compare)")
     c.add_argument("--reps", type=int, default=2000, help="bootstrap resamples of the bands")
     c.add_argument("--grid-points", type=int, default=200, help="env-step grid of the learning curves")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of `tree-es` (all subcommands)."""
+    from . import __version__
+
+    parser = _Parser(prog="tree-es", description="Interpretable binary-tree policies trained with CMA-ES.")
+    parser.add_argument("--version", action="version", version=f"tree-es {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    for add in (_add_train, _add_evaluate, _add_show_and_status, _add_retrain_and_compare):
+        add(sub)
     return parser
 
 

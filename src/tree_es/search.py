@@ -359,6 +359,19 @@ def _generation(config: TrainConfig, evaluator: Evaluator, state: State, thresho
     return row
 
 
+def _evaluator(config: TrainConfig, workers: int) -> Evaluator:
+    """The training evaluator: the config's env and backend, raw observations for running scaling."""
+    return Evaluator(
+        config.env,
+        config.env_kwargs,
+        config.nsteps,
+        training_backend(config.backend),
+        workers,
+        obs_scaling=scaling_of(config),
+        wrappers=config.wrappers,
+    )
+
+
 def train(
     config: TrainConfig,
     out_dir: Path,
@@ -400,15 +413,7 @@ def train(
         lock = RunLock(out_dir, ckpt).acquire()
         try:
             remove_stale_parts(out_dir)
-            evaluator = Evaluator(
-                config.env,
-                config.env_kwargs,
-                config.nsteps,
-                training_backend(config.backend),
-                workers,
-                obs_scaling=scaling_of(config),
-                wrappers=config.wrappers,
-            )
+            evaluator = _evaluator(config, workers)
         except BaseException:
             lock.release()
             raise

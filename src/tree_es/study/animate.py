@@ -251,6 +251,41 @@ def animate_tree_rollout(
     as a path (os.PathLike).
     """
     tree_json_path, out = Path(tree_json_path), Path(out_gif)
+    agent, tree, meta = _agent(tree_json_path, env_id, env_kwargs)
+    if seed is None:
+        candidates = _candidate_seeds(tree_json_path)
+        seed = (
+            hanging_seed(agent.env_id, agent.env_kwargs, candidates)
+            if _starts_down(agent.env_id, start)
+            else candidates[0]
+        )
+    leaves, _, ret, actions = _play(agent, tree, seed, None, max_steps)
+    steps = evenly_spaced(len(leaves), max_frames)
+    _, images, ret2, _ = _play(agent, tree, seed, set(steps), max_steps)
+    if not math.isclose(ret, ret2, rel_tol=1e-9, abs_tol=1e-9):
+        raise RuntimeError(f"{agent.env_id} seed {seed}: the rendered replay differs (return {ret2} vs {ret})")
+    paths = leaf_paths(tree)
+    drawn_tree, drawn = _pruned(tree, meta, leaves, paths) if prune else (tree, None)
+    diagram = _Diagram(drawn_tree, agent.adapter.action_names, agent.adapter.discrete, images[0], dpi, drawn)
+    frames = [
+        diagram.draw(image, paths[leaves[t]], _caption(agent, seed, t, leaves[t], actions[t]))
+        for t, image in zip(steps, images)
+    ]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    n_bytes = _write_gif(out, frames, fps)
+    while n_bytes > max_bytes and len(steps) > 2:
+        keep = list(range(0, len(steps), 2))  # fewer frames: the motion still reads
+        steps, frames = [steps[i] for i in keep], [frames[i] for i in keep]
+        fps = max(fps / 2, 4.0)
+        n_bytes = _write_gif(out, frames, fps)
+    shown = [leaves[t] for t in steps]
+    return TreeAnimation(
+        out, steps, shown, [paths[leaf] for leaf in shown], int(seed), ret, len(leaves), n_bytes, diagram.drawn
+    )
+
+
+def _agent(tree_json_path: Path, env_id: str | None, env_kwargs: dict | None) -> tuple[Agent, Tree, dict]:
+    """The saved tree as an agent, on its own env unless another is given."""
     model, meta = load_model(tree_json_path)
     if not hasattr(model, "tree"):
         raise ValueError(f"{tree_json_path}: an {model.kind} has no tree to animate")
@@ -259,61 +294,26 @@ def animate_tree_rollout(
         "env": env_id or meta["env"],
         "env_kwargs": meta.get("env_kwargs") if env_kwargs is None else env_kwargs,
     }
-    agent = Agent(model, meta)
-    tree: Tree = model.tree
-    if seed is None:
-        candidates = _candidate_seeds(tree_json_path)
-        if _starts_down(agent.env_id, start):
-            seed = hanging_seed(agent.env_id, agent.env_kwargs, candidates)
-        else:
-            seed = candidates[0]
-    leaves, _, ret, actions = _play(agent, tree, seed, None, max_steps)
-    steps = evenly_spaced(len(leaves), max_frames)
-    _, images, ret2, _ = _play(agent, tree, seed, set(steps), max_steps)
-    if not math.isclose(ret, ret2, rel_tol=1e-9, abs_tol=1e-9):
-        raise RuntimeError(f"{agent.env_id} seed {seed}: the rendered replay differs (return {ret2} vs {ret})")
-    paths = leaf_paths(tree)
+    return Agent(model, meta), model.tree, meta
+
+
+def _pruned(tree: Tree, meta: dict, leaves: list[int], paths: dict) -> tuple[Tree, list[int]]:
+    """The tree without the subtrees reached neither on the stored test visits nor in this episode."""
+    counts = np.zeros(tree.n_nodes, dtype=np.int64)
+    if meta.get("visits") is not None:
+        counts += np.asarray(meta["visits"], dtype=np.int64)
+    for leaf in leaves:
+        counts[list(paths[leaf])] += 1
+    return prune_unvisited(tree, counts.tolist(), return_index=True)
+
+
+def _caption(agent: Agent, seed: int, t: int, leaf: int, act: Any) -> str:
     names = agent.adapter.action_names
-    drawn_tree, drawn = tree, None
-    if prune:
-        counts = np.zeros(tree.n_nodes, dtype=np.int64)
-        if meta.get("visits") is not None:
-            counts += np.asarray(meta["visits"], dtype=np.int64)
-        for leaf in leaves:
-            counts[list(paths[leaf])] += 1
-        drawn_tree, drawn = prune_unvisited(tree, counts.tolist(), return_index=True)
-    diagram = _Diagram(drawn_tree, names, agent.adapter.discrete, images[0], dpi, drawn)
-    frames = []
-    for t, image in zip(steps, images):
-        act = actions[t]
-        what = (
-            names[int(act)]
-            if agent.adapter.discrete
-            else ", ".join(f"{a} {v:+.2f}" for a, v in zip(names, np.atleast_1d(act)))
-        )
-        frames.append(
-            diagram.draw(
-                image, paths[leaves[t]], f"{agent.env_id}, seed {seed}: step {t}, leaf {leaves[t]}, action {what}"
-            )
-        )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    n_bytes = _write_gif(out, frames, fps)
-    while n_bytes > max_bytes and len(steps) > 2:
-        keep = list(range(0, len(steps), 2))  # fewer frames: the motion still reads
-        steps, frames = [steps[i] for i in keep], [frames[i] for i in keep]
-        fps = max(fps / 2, 4.0)
-        n_bytes = _write_gif(out, frames, fps)
-    return TreeAnimation(
-        out,
-        steps,
-        [leaves[t] for t in steps],
-        [paths[leaves[t]] for t in steps],
-        int(seed),
-        ret,
-        len(leaves),
-        n_bytes,
-        diagram.drawn,
-    )
+    if agent.adapter.discrete:
+        what = names[int(act)]
+    else:
+        what = ", ".join(f"{a} {v:+.2f}" for a, v in zip(names, np.atleast_1d(act)))
+    return f"{agent.env_id}, seed {seed}: step {t}, leaf {leaf}, action {what}"
 
 
 def animate_run(run: str | Path, out_gif: str | Path, **kwargs: Any) -> TreeAnimation:
