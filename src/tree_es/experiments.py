@@ -208,22 +208,10 @@ def _load_experiments(path: Path, check_envs: bool, import_refusal: Callable[...
     path = Path(path)
     props = columns()
     header_line, header, rows = read_rows(path)
-    at = f"{path}, line {header_line} (header)"
-    problems: list[str] = []
-    unknown = [c for c in header if c not in props]
-    if unknown:
-        problems.append(f"{at}: unknown column(s) {', '.join(unknown)}; allowed: {', '.join(props)}")
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        problems.append(f"{at}: missing required column(s) {', '.join(missing)}")
-    duplicated = sorted({c for c in header if header.count(c) > 1})
-    if duplicated:
-        problems.append(f"{at}: column(s) {', '.join(duplicated)} appear more than once")
-    if problems:
-        raise ConfigError("\n".join(problems))
+    _check_header(header, props, f"{path}, line {header_line} (header)")
     if not rows:
         raise ConfigError(f"{path}: the experiments table has no rows")
-
+    problems: list[str] = []
     experiments: list[Experiment] = []
     seen: dict[str, int] = {}
     slugs: dict[str, tuple[str, Any, int]] = {}
@@ -246,30 +234,62 @@ def _load_experiments(path: Path, check_envs: bool, import_refusal: Callable[...
         if row_problems:
             problems += row_problems
             continue
-        if check_envs:
-            env_problem = _env_problem(record["env"], record.get("env_kwargs", {}), record.get("wrappers", ()))
-            if env_problem:
-                problems.append(f"{where}, column {env_problem[0]}: {env_problem[1]}")
-                continue
-        try:
-            config = TrainConfig.from_dict({k: v for k, v in record.items() if k not in TABLE_ONLY}, where=where)
-        except ConfigError as err:
-            problems.append(_name_column(str(err), where, props))
-            continue
-        slug = env_slug(config.env, config.env_kwargs)
-        first = slugs.setdefault(slug, (config.env, config.env_kwargs, lineno))
-        if first[:2] != (config.env, config.env_kwargs):
-            problems.append(
-                f"{where}, column env_kwargs: names the same files ({slug}) as the different "
-                f"environment on line {first[2]}; change one of them"
-            )
-            continue
-        first_seed = int(record.get("first_seed", FIRST_SEED))
-        role = str(record.get("role", "model"))
-        experiments.append(Experiment(name, int(record["seeds"]), config, lineno, str(path), first_seed, role))
+        experiment = _experiment(record, props, where, lineno, path, check_envs, slugs, problems)
+        if experiment is not None:
+            experiments.append(experiment)
     if problems:
         raise ConfigError("\n".join(problems))
     return experiments
+
+
+def _check_header(header: list[str], props: dict[str, Spec], at: str) -> None:
+    """Every problem of the header row at once: unknown, missing and repeated columns."""
+    problems: list[str] = []
+    unknown = [c for c in header if c not in props]
+    if unknown:
+        problems.append(f"{at}: unknown column(s) {', '.join(unknown)}; allowed: {', '.join(props)}")
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        problems.append(f"{at}: missing required column(s) {', '.join(missing)}")
+    duplicated = sorted({c for c in header if header.count(c) > 1})
+    if duplicated:
+        problems.append(f"{at}: column(s) {', '.join(duplicated)} appear more than once")
+    if problems:
+        raise ConfigError("\n".join(problems))
+
+
+def _experiment(
+    record: dict[str, Any],
+    props: dict[str, Spec],
+    where: str,
+    lineno: int,
+    path: Path,
+    check_envs: bool,
+    slugs: dict[str, tuple[str, Any, int]],
+    problems: list[str],
+) -> Experiment | None:
+    """The row's Experiment, or None with its problem added (env, config, file names)."""
+    if check_envs:
+        env_problem = _env_problem(record["env"], record.get("env_kwargs", {}), record.get("wrappers", ()))
+        if env_problem:
+            problems.append(f"{where}, column {env_problem[0]}: {env_problem[1]}")
+            return None
+    try:
+        config = TrainConfig.from_dict({k: v for k, v in record.items() if k not in TABLE_ONLY}, where=where)
+    except ConfigError as err:
+        problems.append(_name_column(str(err), where, props))
+        return None
+    slug = env_slug(config.env, config.env_kwargs)
+    first = slugs.setdefault(slug, (config.env, config.env_kwargs, lineno))
+    if first[:2] != (config.env, config.env_kwargs):
+        problems.append(
+            f"{where}, column env_kwargs: names the same files ({slug}) as the different "
+            f"environment on line {first[2]}; change one of them"
+        )
+        return None
+    first_seed = int(record.get("first_seed", FIRST_SEED))
+    role = str(record.get("role", "model"))
+    return Experiment(record["experiment"], int(record["seeds"]), config, lineno, str(path), first_seed, role)
 
 
 ALLOW_HINT = "list it under allow_import in the workflow config (allow_import: [{module}])"

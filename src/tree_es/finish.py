@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-import gymnasium
 import numpy as np
 
 from . import blas
@@ -18,6 +17,7 @@ from .config import COURSE, WALK_SHARE, TrainConfig
 from .fitness import Evaluator, episode_seeds, shaping
 from .modelfile import model_record
 from .models import model_from_dict
+from .policy import env_spec_info
 from .provenance import git_commit, machine, versions
 from .records import LOG_COLUMNS, csv_text, json_text, write_run_folder
 from .tree import prune_unvisited
@@ -169,13 +169,13 @@ def _record(
         "restarts": state.restarts,
         "nonfinite": state.nonfinite,
         "stop_reason": state.stop_reason,
-        **walker_outcomes(ep, episode_limit(config)),
+        **(walker_outcomes(ep, episode_limit(config)) if ep.distance is not None else {}),
     }
 
 
 def episode_limit(config: TrainConfig) -> int:
     """The step at which the run's episodes are cut: nsteps, or the env's own time limit."""
-    own = gymnasium.spec(config.env).max_episode_steps or 0
+    own = env_spec_info(config.env, config.env_kwargs, config.wrappers)["max_episode_steps"] or 0
     return min(config.nsteps, own) if config.nsteps and own else (config.nsteps or own)
 
 
