@@ -11,9 +11,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tree_es.study import latex
+from tree_es.study import latex, primary
 from tree_es.study.paper import build, data, prose, sections
 from tree_es.study.paper import numbers as macros
+from tree_es.study.significance import Verdict
 
 PAPER_DIR = Path(__file__).resolve().parents[1] / "paper"
 HARDWARE = {"cores": "2", "cpu": "Test CPU @ 1.00GHz", "memory_gib": "24", "os": "Linux 6.1"}
@@ -145,18 +146,32 @@ def test_formats():
     assert latex.tex_escape("a_b & 50%") == r"a\_b \& 50\%"
 
 
+def test_one_phrase_per_verdict_kind_and_per_effect():
+    assert set(prose.VERDICT_PHRASES) == set(Verdict)
+    assert len(set(prose.VERDICT_PHRASES.values())) == len(Verdict)
+    assert set(prose.EFFECT_PHRASES) == set(prose.Effect)
+    assert len(set(prose.EFFECT_PHRASES.values())) == len(prose.Effect)
+
+
 @pytest.mark.parametrize(
-    "word, key",
+    "poi, lo, hi, kind",
     [
-        ("supports", "better"),
-        ("contradicts", "worse"),
-        ("undecided", "tie"),
-        ("cannot be decided with these seeds", "undecidable"),
-        (None, "none"),
+        (1.0, 1.0, 1.0, prose.Effect.ABOVE_ALL),
+        (0.0, 0.0, 0.0, prose.Effect.BELOW_ALL),
+        (0.8, 0.6, 1.0, prose.Effect.ABOVE),
+        (0.2, 0.0, 0.4, prose.Effect.BELOW),
+        (0.6, 0.2, 0.9, prose.Effect.OVERLAP),
+        (math.nan, math.nan, math.nan, prose.Effect.NONE),
     ],
 )
-def test_verdict_from_the_corrected_test(word, key):
-    assert prose.verdict(word) == key
+def test_effects_follow_the_probability_of_improvement(poi, lo, hi, kind):
+    assert prose.effect(poi, lo, hi) is kind
+
+
+def test_a_probability_of_improvement_of_one_never_reads_as_a_tie():
+    phrase = prose.EFFECT_PHRASES[prose.effect(1.0, 1.0, 1.0)]
+    assert phrase == "all scored above every run of"
+    assert "told apart" not in " ".join([*prose.EFFECT_PHRASES.values(), *prose.VERDICT_PHRASES.values()])
 
 
 # -- exact macro values --------------------------------------------------------------------
@@ -170,7 +185,7 @@ def test_global_macros(numbers):
     assert numbers["NumSolved"] == "4"
     # 9 CartPole runs of 600 s and 4 Pendulum runs of 900 s: 9000 s; two workers each.
     assert numbers["TotalRunHours"] == "2.5"
-    assert numbers["TotalCpuHours"] == "5.0"
+    assert numbers["TotalWorkerHours"] == "5.0"
     # 13 runs of 100 000 + seed training steps (seeds sum to 11) and 20 000 validation steps each
     assert numbers["TotalTrainEnvSteps"] == "1.30 million" and numbers["TotalValEnvSteps"] == r"260\,000"
     assert numbers["TotalEnvSteps"] == "1.56 million"  # training + validation
@@ -181,7 +196,12 @@ def test_global_macros(numbers):
     assert numbers["CfgPopsize"] == "8"
     assert numbers["CfgMaxEnvSteps"] == "1.00 million"
     assert numbers["CfgGrowth"] == "random"  # over tree runs only: the baselines never grow
-    assert numbers["TotalCpuTime"] == "5.0 hours"
+    assert numbers["TotalWorkerTime"] == "5.0 hours"
+    assert numbers["TimeSpent"] == (
+        "2.5 hours of wall time summed over runs (a median of 10.0 minutes per run, the longest 15.0 minutes), "
+        "or 5.0 hours of worker time (each run's wall time times its workers)"
+    )
+    assert numbers["SeedsByRow"] == r"0--2 on \texttt{CartPole-v1}; 0 and 1 on \texttt{Pendulum-v1}"
     assert numbers["MedianRunTime"] == "10.0 minutes"
     assert numbers["ConfidencePct"] == r"95\%"
     assert numbers["EnvList"] == r"\texttt{CartPole-v1} and \texttt{Pendulum-v1}"
@@ -210,53 +230,68 @@ def test_env_and_label_macros(numbers):
     assert numbers["ActionSpacePendulumVOne"] == "continuous"
 
 
-def test_verdict_macros(numbers):
-    # Every tree/linear run beats every mlp run: P = 1 in every bootstrap sample; but with 3
-    # vs 3 seeds the exact two-sided test can give p = 2/20 = 0.1 at best, and 0.3 after
-    # Holm's correction over the 3 comparisons: the seeds cannot decide, and the words say so.
+def test_effect_macros(numbers):
+    # Every tree/linear run beats every mlp run: P = 1, and the words say so; no test, no verdict
     assert numbers["PoiCartPoleVOneTreeLinearVsMlp"] == "1.00"
-    assert numbers["TestPCartPoleVOneTreeLinearVsMlp"] == "0.1"
-    assert numbers["TestPHolmCartPoleVOneTreeLinearVsMlp"] == "0.3"
-    assert numbers["TreeVsMlpPHolmCartPoleVOne"] == "0.3"
-    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == prose.VERDICTS["undecidable"]
-    assert numbers["TreeVsLinearVerdictCartPoleVOne"] == "could not be compared with"
-    assert numbers["TreeVsLinearVerdictPendulumVOne"] == prose.VERDICTS["undecidable"]  # 2 vs 2: p >= 1/3
-    assert numbers["TreeVsMlpVerdictPendulumVOne"] == "could not be compared with"
-    assert numbers["HypothesisReadingPendulumVOne"] == prose.READINGS["open"]
-    assert numbers["NumEnvsTreeBeatsMlp"] == "0" and numbers["NumEnvsTreeUndecidableMlp"] == "1"
-    assert numbers["NumEnvsTreeTiesLinear"] == "1" and numbers["NumComparisons"] == "3"
-    assert numbers["HypothesisVerdict"].startswith("the data neither support nor contradict the hypothesis")
-    assert "3 of them could not have reached significance at 0.05" in numbers["SeedsReading"]
-    assert numbers["NumEnvsWithMlp"] == "1"
+    assert numbers["EffectCartPoleVOneTreeLinearVsMlp"] == "all scored above every run of"
+    assert numbers["TreeVsMlpEffectCartPoleVOne"] == "all scored above every run of"
+    assert numbers["TreeVsLinearEffectCartPoleVOne"] == prose.EFFECT_PHRASES[prose.Effect.NONE]
+    assert not [k for k in numbers if k.startswith(("TestP", "Verdict")) or "PHolm" in k]
+    assert numbers["HypothesisReadingPendulumVOne"] == prose.READINGS["support"]
+    assert numbers["NumEnvsWithMlp"] == "1" and numbers["NumEnvsWithLinear"] == "1"
     assert numbers["ComparisonPendulumVOne"] == (
-        r"the best tree variant, \textsf{tree/linear}, could not, with these seeds, be told apart from the "
-        r"linear policy (probability of improvement 1.00, 95\% CI 1.00 to 1.00; exact permutation test, "
-        r"Holm-corrected \(p = 0.333\))"
+        r"the runs of the best tree variant, \textsf{tree/linear}, all scored above every run of the "
+        r"linear policy (probability of improvement 1.00, 95\% CI 1.00 to 1.00)"
     )
     assert numbers["MissingBaselinesPendulumVOne"] == "No run of the MLP was made on this environment."
     assert numbers["MissingBaselinesCartPoleVOne"] == "No run of the linear policy was made on this environment."
     assert numbers["IqmComparisonPendulumVOne"] == (
         r"the best tree variant reached \ensuremath{-}155.0 and the linear policy \ensuremath{-}1250.0"
     )
+    assert numbers["ExploratoryReading"] == (
+        "In the exploratory comparisons, against the linear policy, on 1 environment, the best tree's runs "
+        "lay above its runs on 1, overlapped with them on 0 and lay below them on 0; against the MLP, on 1 "
+        "environment, the best tree's runs lay above its runs on 1, overlapped with them on 0 and lay below "
+        "them on 0."
+    )
 
 
-def test_sanity_checks_keep_their_verdicts_but_leave_the_counts(summary_csv):
+def test_an_unregistered_family_prints_no_verdict(numbers):
+    assert numbers["NumPrimary"] == "0"
+    assert numbers["PrimaryReading"].startswith("The primary family of comparisons is not yet registered")
+    assert "prints no verdict" in numbers["PrimaryReading"]
+    assert numbers["HypothesisVerdict"] == (
+        "the chapter does not judge the hypothesis until its primary comparisons are registered"
+    )
+
+
+def test_trees_below_every_baseline_run_are_named_as_evidence_against(summary_csv):
     frame = pd.read_csv(summary_csv)
-    numbers = macros.compute_numbers(
-        _six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50, sanity_checks=["CartPole-v1"]
+    frame.loc[frame["label"] == "mlp", "test_mean"] = [900.0, 950.0, 990.0]
+    numbers = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50)
+    assert numbers["TreesBelowBaselinesCartPoleVOne"] == (
+        r"Every run of \textsf{tree/linear} and \textsf{tree/perceptron} scored below every run of the MLP "
+        "(probability of improvement 0.00): on this environment these trees are evidence against the "
+        "hypothesis, not for it."
     )
-    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == "outperformed"  # the section's verdict stays
-    # only Pendulum counts: it has no mlp runs, and its linear comparison is undecidable
-    assert numbers["NumEnvsWithMlp"] == "0" and numbers["NumEnvsTreeBeatsMlp"] == "0"
-    assert numbers["NumEnvsWithLinear"] == "1" and numbers["NumEnvsTreeUndecidableLinear"] == "1"
-    assert numbers["HypothesisVerdict"].startswith("the data neither support nor contradict the hypothesis")
+    assert numbers["TreesBelowBaselinesPendulumVOne"] == ""
+    assert numbers["HypothesisReadingCartPoleVOne"] == prose.READINGS["against"]
+
+
+def test_sanity_checks_leave_the_exploratory_counts(summary_csv):
+    frame = pd.read_csv(summary_csv)
+    numbers = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50, sanity_checks=["CartPole-v1"])
+    # every environment with MLP runs is counted as such, sanity check or not
+    assert numbers["NumEnvsWithMlp"] == "1"
+    assert numbers["ExploratoryReading"] == (
+        "In the exploratory comparisons (1 sanity-check environment left out), against the linear policy, "
+        "on 1 environment, the best tree's runs lay above its runs on 1, overlapped with them on 0 and lay "
+        "below them on 0."
+    )
     assert numbers["SanityChecksReading"] == (
-        r"\texttt{CartPole-v1} is a sanity check of the pipeline (Section~\ref{sec:setup}): its verdicts "
-        "stand in the tables, but they are left out of these counts and of the reading of the hypothesis."
+        r"\texttt{CartPole-v1} is a sanity check of the pipeline (Section~\ref{sec:setup}): its results "
+        "stand in the tables, but they are left out of these counts and of the across-environment aggregate."
     )
-    counted = macros.compute_numbers(_six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
-    assert counted["NumEnvsTreeBeatsMlp"] == "1" and counted["SanityChecksReading"] == ""
-    assert counted["HypothesisVerdict"].startswith("the data support the hypothesis on 1 of the 2")
 
 
 def test_perceptron_equals_linear_on_discrete(numbers):
@@ -283,16 +318,27 @@ def test_trees_that_never_split_are_counted_and_named(summary_csv):
     assert numbers["SingleLeafPendulumVOneTreeLinear"] == "1"
     assert numbers["SingleLeafCartPoleVOneTreeLinear"] == "0"
     assert numbers["SingleLeafReading"] == (
-        r"Of the 8 final trees, 1 is a single leaf that never split (1 of 2 on \texttt{Pendulum-v1}); "
-        "such a tree is its leaf's model alone, a constant, linear or perceptron policy, so on those "
+        r"Of the 8 final trees, 1 is a single leaf (1 of 2 on \texttt{Pendulum-v1}); these trees never grew. "
+        "Such a tree is its leaf's model alone, a constant, linear or perceptron policy, so on those "
         "seeds a tree variant's score is evidence about its leaf model and not about splitting."
     )
     group = data.load_summary(frame)
     pendulum = group[(group["env"] == "Pendulum-v1") & (group["label"] == "tree/linear")]
     cart = group[(group["env"] == "CartPole-v1") & (group["label"] == "tree/linear")]
     assert prose.label_sentence("P", "tree/linear", pendulum, False).endswith(
-        r"; \SingleLeafPTreeLinear of its \RunsPTreeLinear runs ended as a single leaf, with no split."
+        r"; the final model of \SingleLeafPTreeLinear of its \RunsPTreeLinear runs is a single leaf, "
+        "a tree that never grew."
     )
+    # a run that grew 7 times but kept its generation-1 one-leaf incumbent did split, and is said so
+    frame.loc[(frame["experiment"] == "pd_tree") & (frame["seed"] == 1), "growths"] = 7
+    grown = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50)
+    assert "never grew" not in grown["SingleLeafReading"]
+    assert "the tree grew, but no grown tree beat the one-leaf incumbent" in grown["SingleLeafReading"]
+    pendulum = data.load_summary(frame)
+    pendulum = pendulum[(pendulum["env"] == "Pendulum-v1") & (pendulum["label"] == "tree/linear")]
+    text = prose.label_sentence("P", "tree/linear", pendulum, False)
+    assert text.endswith("is a single leaf, kept because no grown tree beat it on the validation episodes.")
+    assert "no split" not in text
     assert "SingleLeaf" not in prose.label_sentence("C", "tree/linear", cart, True)
 
 
@@ -305,19 +351,35 @@ def _six_seeds(frame: pd.DataFrame, mlp: list[float]) -> pd.DataFrame:
     return out
 
 
-def test_verdicts_follow_the_corrected_test_when_the_seeds_can_decide(summary_csv):
+def _family(**kw) -> primary.Family:
+    row = {
+        "name": "cartpole",
+        "registered": True,
+        "env": "CartPole-v1",
+        "tree": "cp_tree",
+        "baseline": "cp_mlp",
+        "statistic": "mean",
+        "alternative": "two-sided",
+        "reason": "either direction would be a finding",
+        "seeds": 6,
+    }
+    return primary.parse_family({"comparisons": [{**row, **kw}, {"name": "walker"}]})
+
+
+def test_verdicts_come_from_the_registered_family_only(summary_csv):
     frame = pd.read_csv(summary_csv)
-    # 6 vs 6: the smallest two-sided p is 2/924, below 0.05 after Holm over 3 comparisons
-    numbers = macros.compute_numbers(_six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
-    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == "outperformed"
-    assert numbers["HypothesisReadingCartPoleVOne"] == prose.READINGS["support"]
-    flipped = macros.compute_numbers(_six_seeds(frame, [900.0, 950.0, 990.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
-    assert flipped["TreeVsMlpVerdictCartPoleVOne"] == "was outperformed by"
-    assert flipped["HypothesisReadingCartPoleVOne"] == prose.READINGS["against"]
-    close = macros.compute_numbers(
-        _six_seeds(frame, [490.0, 300.0, 480.0, 320.0, 470.0, 495.0]), HARDWARE, SOFTWARE, FACTS, reps=50
+    # 6 vs 6: the smallest two-sided p is 2/924; one registered comparison, so Holm changes nothing
+    six = _six_seeds(frame, [100.0, 200.0, 150.0] * 2)
+    numbers = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
+    assert numbers["NumPrimary"] == "1" and numbers["NumPrimaryListed"] == "2"
+    assert numbers["PrimaryReading"] == (
+        r"The one pre-registered primary comparison, tested at level 0.05 (Table~\ref{tab:primary}), "
+        "supports the hypothesis."
     )
-    assert close["TreeVsMlpVerdictCartPoleVOne"] == prose.VERDICTS["tie"]  # could be decided, but is not
+    assert numbers["HypothesisVerdict"] == "the primary comparisons support the hypothesis on every task they test"
+    flipped = _six_seeds(frame, [900.0, 950.0, 990.0] * 2)
+    against = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
+    assert against["HypothesisVerdict"] == "the primary comparisons contradict the hypothesis on every task they test"
 
 
 def test_macro_names_are_letters_and_unique(numbers, tmp_path):
@@ -615,7 +677,7 @@ def test_the_setup_names_the_machines_the_runs_trained_on(tmp_path):
     hardware, software = runs_setup(pd.DataFrame({"path": paths}))
     assert hardware == {
         "cores": "8",
-        "cpu": "CPU A on 2 of 3 runs, and 1 other CPU model(s)",
+        "cpu": "CPU A on 2 of 3 runs; the others on CPU B (1)",
         "memory_gib": "32",
         "os": "Linux 6",
     }

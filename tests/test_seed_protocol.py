@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from tree_es.experiments import FIRST_SEED, TUNING_SEEDS, load_experiments
+from tree_es.study.primary import planned_shortfalls
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORTED = sorted((ROOT / "config").glob("*.tsv"))
@@ -53,3 +54,47 @@ def test_tuning_tables_use_tuning_seeds_only(path: Path) -> None:
     seeds = [seed for e in load_experiments(path, check_envs=False) for _, seed in e.runs()]
     outside = sorted({s for s in seeds if s < TUNING_SEEDS})
     assert seeds and not outside, f"{path.name} tunes on seeds {outside[:5]}, below the tuning range {TUNING_SEEDS}"
+
+
+def _planned_seeds() -> dict[str, int]:
+    return {e.name: len(e.runs()) for path in REPORTED for e in load_experiments(path, check_envs=False)}
+
+
+def test_every_primary_arm_plans_and_reports_its_preregistered_seeds() -> None:
+    from tree_es.study.primary import load_family
+
+    family = load_family(ROOT / "config" / "primary.yaml")
+    short = planned_shortfalls(_planned_seeds(), family)
+    for c in family.registered:
+        for arm in (str(c.tree), str(c.baseline)):
+            runs = sorted((ROOT / "results" / "runs" / arm).glob("seed*/run.json"))
+            if runs and c.seeds is not None and len(runs) < c.seeds:
+                short.append(f"{c.name}: {arm} reports {len(runs)} runs, {c.seeds} pre-registered")
+    assert not short, "; ".join(short)
+
+
+def test_a_primary_arm_with_fewer_seeds_than_registered_fails() -> None:
+    from tree_es.study.primary import parse_family
+
+    family = parse_family(
+        {
+            "comparisons": [
+                {
+                    "name": "walker",
+                    "registered": True,
+                    "env": "BipedalWalker-v3",
+                    "tree": "walker_tree_linear",
+                    "baseline": "walker_mlp",
+                    "statistic": "mean",
+                    "alternative": "greater",
+                    "reason": "the hypothesis predicts the tree ahead",
+                    "seeds": 10,
+                }
+            ]
+        }
+    )
+    short = planned_shortfalls(_planned_seeds(), family)
+    assert short == [
+        "walker: walker_tree_linear runs 5 seeds, 10 pre-registered",
+        "walker: walker_mlp runs 5 seeds, 10 pre-registered",
+    ]

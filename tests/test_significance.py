@@ -70,6 +70,17 @@ def test_monte_carlo_is_seeded_valid_and_close_to_exact():
     assert mc.p >= 1 / 20_001 and mc.p == pytest.approx(exact.p, abs=0.01)
 
 
+def test_monte_carlo_p_counts_the_observed_split_when_no_draw_is_as_extreme():
+    # 10 vs 10 fully separated runs: one split in C(20, 10) = 184,756 is as extreme, so none of
+    # the 999 seeded draws is, and p = (1 + 0) / (1 + 999) exactly, never 0
+    a, b = np.arange(10.0, 20.0), np.arange(10.0)
+    mc = sig.permutation_test(a, b, alternative="greater", max_exact=1, draws=999, seed=0)
+    assert not mc.exact and mc.n_splits == 999
+    assert mc.p == 1 / 1000
+    two = sig.permutation_test(a, b, alternative="two-sided", max_exact=1, draws=999, seed=0)
+    assert two.p == 1 / 1000
+
+
 def test_nans_are_dropped_and_an_empty_side_gives_nan():
     assert sig.permutation_test([4, 5, 6, np.nan], [1, 2, 3]).p == pytest.approx(0.05)
     assert math.isnan(sig.permutation_test([], [1, 2]).p)
@@ -127,7 +138,7 @@ def test_three_seeds_cannot_decide_after_holm():
     np.testing.assert_allclose(table["p"], [0.05, 0.05])
     np.testing.assert_allclose(table["p_holm"], [0.1, 0.1])
     np.testing.assert_allclose(table["min_p_holm"], [0.1, 0.1])
-    assert list(table["verdict"]) == ["cannot be decided with these seeds"] * 2
+    assert list(table["verdict"]) == [sig.Verdict.UNREACHABLE] * 2
     assert table["diff"].iloc[0] == pytest.approx(750.0)
     assert table["poi"].tolist() == [1.0, 1.0]
     text = sig.verdict_sentence(table.iloc[0])
@@ -146,9 +157,9 @@ def test_five_seeds_support_contradict_and_undecided():
     table = sig.compare(summary).set_index("env")  # two-sided, Holm over 3
     assert table.loc["A", "p"] == pytest.approx(2 / 252)
     assert table.loc["A", "p_holm"] == pytest.approx(3 * 2 / 252)
-    assert table.loc["A", "verdict"] == "supports"
-    assert table.loc["B", "verdict"] == "contradicts"
-    assert table.loc["C", "verdict"] == "undecided"
+    assert table.loc["A", "verdict"] is sig.Verdict.SUPPORTS
+    assert table.loc["B", "verdict"] is sig.Verdict.CONTRADICTS
+    assert table.loc["C", "verdict"] is sig.Verdict.NOT_SIGNIFICANT
     assert table.loc["C", "cliffs_delta"] == pytest.approx((10 - 15) / 25)
     assert bool(table["exact"].all()) and table["n_splits"].tolist() == [252] * 3
 
@@ -157,7 +168,7 @@ def test_compare_explicit_comparisons_and_bad_columns():
     summary = pd.DataFrame(_runs("A", "linear", [1, 2, 3]) + _runs("A", "mlp", [4, 5, 6]))
     table = sig.compare(summary, [("A", "mlp", "linear")], alternative="greater", statistic="u")
     assert table["statistic"].iloc[0] == "u" and table["p"].iloc[0] == pytest.approx(0.05)
-    assert table["verdict"].iloc[0] == "supports"  # one comparison: 0.05 <= 0.05
+    assert table["verdict"].iloc[0] is sig.Verdict.SUPPORTS  # one comparison: 0.05 <= 0.05
     with pytest.raises(KeyError, match="test_mean"):
         sig.compare(summary.drop(columns="test_mean"))
 

@@ -237,21 +237,48 @@ def test_missing_run_names_are_escaped_for_latex() -> None:
     assert missing_text(missing, "LunarLander-v3") == "Missing runs (not counted): lander_tree_linear/seed2."
 
 
-def test_significance_table_rows_are_the_exact_tests(results):
-    from tree_es.study import significance
+def test_primary_table_rows_are_the_registered_tests(results):
+    from tree_es.study import primary, significance
 
-    summary, missing = _frames(results)
-    tex = tables.significance_latex(summary, missing)
-    # CartPole: tree/linear (3 runs) against mlp (2 runs); the only comparison, so Holm = p
+    summary, _ = _frames(results)
+    family = primary.parse_family(
+        {
+            "comparisons": [
+                {
+                    "name": "cartpole",
+                    "registered": True,
+                    "env": "CartPole-v1",
+                    "tree": "tl",
+                    "baseline": "mlp",
+                    "statistic": "mean",
+                    "alternative": "two-sided",
+                    "reason": "either direction is a finding",
+                    "seeds": 3,
+                }
+            ]
+        }
+    )
+    tex = tables.primary_latex(summary, family)
+    # tree/linear (3 runs) against mlp (2 runs); the only registered comparison, so Holm = p
     test = significance.permutation_test(
         summary.loc[summary["label"] == "tree/linear", "test_mean"],
         summary.loc[summary["label"] == "mlp", "test_mean"],
         "two-sided",
     )
     row = _rows(tex)[0]
-    assert row[:4] == ["CartPole-v1", "tree/linear", "mlp", "3/2"]
-    assert row[6] == row[7] == f"{test.p:.3g}" and row[9] == "cannot be decided with these seeds"
-    assert r"\label{tab:significance}" in tex
+    assert row[:5] == ["CartPole-v1", "tl vs mlp", "mean", "two-sided", "3/2 (3)"]
+    assert row[6] == row[7] == f"{test.p:.3g}"
+    assert row[8] == "0.1 / 0.1" and row[9] == "unreachable"  # 3 vs 2 two-sided: at best 1/10
+    assert r"\label{tab:primary}" in tex
+
+
+def test_primary_table_says_when_nothing_is_registered(results):
+    from tree_es.study import primary
+
+    summary, _ = _frames(results)
+    tex = tables.primary_latex(summary, primary.load_family(ROOT / "config" / "primary.yaml"))
+    assert "The primary family is not yet registered" in tex and "lists 4 comparisons, none fixed" in tex
+    assert r"\begin{tabular}" not in tex and r"\label{tab:primary}" in tex
 
 
 def test_aggregate_table_pools_normalized_scores(results):

@@ -27,6 +27,7 @@ rule numbers:
     input:
         summary="results/summary.csv",
         curves="results/curves.csv",
+        primary=PRIMARY_FAMILY,
     output:
         "paper/generated/numbers.tex",
     log:

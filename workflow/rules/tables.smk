@@ -4,6 +4,9 @@
 # tree_es.study.tables and everything it imports); none of them trains.
 from tree_es.study.tables import TABLES
 
+# The pre-registered primary family (tree_es.study.primary): the chapter's only verdicts.
+PRIMARY_FAMILY = "config/primary.yaml"
+
 
 rule tables_results:
     input:
@@ -12,6 +15,7 @@ rule tables_results:
         experiments=config["experiments"],
         shipped=SHIPPED_TABLES,
         schema=EXPERIMENTS_SCHEMA,
+        primary=PRIMARY_FAMILY,
     output:
         **{name: f"paper/tables/{name}.tex" for name in TABLES},
         markdown="results/summary.md",

@@ -13,5 +13,6 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         seed=snakemake.params.seed,
         curves_csv=snakemake.input.curves,
         sanity_checks=snakemake.params.sanity_checks,
+        primary_yaml=snakemake.input.primary,
     )
     print(f"{len(numbers)} macros written to {snakemake.output[0]}")

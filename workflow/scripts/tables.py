@@ -16,5 +16,6 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         {key: out[key] for key in (*TABLES, "markdown")},
         dict(zip(snakemake.params.slugs, out.per_env)),
         growth_tables=dict(zip(snakemake.params.growth_slugs, out.growth)),
+        primary_yaml=snakemake.input.primary,
         **snakemake.params.stats,
     )

@@ -18,7 +18,10 @@ uses tests whose p-values are exact at any sample size:
   such splits two-sided), and the best case after Holm: whether the seeds *can* decide.
 
 `compare` turns a per-run table (summary.csv: env, label, seed, test_mean) into one row per
-comparison with a verdict word for the hypothesis "model a scores higher than model b".
+comparison with a `Verdict` on the hypothesis "model a scores higher than model b", Holm's
+correction over the comparisons of the call: the chapter calls it on the pre-registered
+primary family only (tree_es.study.primary); every other comparison is reported by its
+effect sizes alone.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 import pandas as pd
@@ -44,8 +48,20 @@ MAX_EXACT = 200_000
 MONTE_CARLO = 100_000
 """Random splits drawn when enumeration is too large."""
 
-VERDICTS = ("supports", "contradicts", "undecided", "cannot be decided with these seeds")
-"""Verdict words of `compare` for the hypothesis that a scores higher than b."""
+
+class Verdict(StrEnum):
+    """The outcome of one confirmatory test of "a scores higher than b" (`compare`).
+
+    The prose has one phrase per kind (tree_es.study.paper.prose.VERDICT_PHRASES); the value
+    is what the CSV and table cells show.
+    """
+
+    SUPPORTS = "supports"  # significant after Holm, a ahead
+    CONTRADICTS = "contradicts"  # significant after Holm, a behind
+    NOT_SIGNIFICANT = "not significant"  # could have been significant with these seeds, was not
+    UNREACHABLE = "unreachable"  # no outcome of these seeds could be significant after Holm
+    NO_DATA = "no data"  # an arm has no run
+
 
 COMPARE_COLUMNS = [
     "env",
@@ -167,8 +183,9 @@ def permutation_test(
         hits = np.abs(values - centre) >= abs(observed - centre) - tol
     if exact:
         return TestResult(float(observed), float(hits.mean()), True, int(values.size))
-    # the observed split is row 0 and counts as one of the 1 + draws
-    return TestResult(float(observed), float(hits.sum() / values.size), False, int(values.size - 1))
+    # row 0 is the observed split, always a hit: Phipson & Smyth's (1 + hits) / (1 + draws)
+    draws_hit = int(hits[1:].sum())
+    return TestResult(float(observed), (1 + draws_hit) / (1 + draws), False, draws)
 
 
 def min_p_value(n: int, m: int, alternative: str = "greater", statistic: str = "mean") -> float:
@@ -249,16 +266,17 @@ def default_comparisons(
     return out
 
 
-def _verdict(diff: float, p_holm: float, min_p_holm: float, alternative: str, alpha: float) -> str:
+def verdict(diff: float, p_holm: float, min_p_holm: float, alternative: str, alpha: float) -> Verdict:
+    """The verdict of one test from its Holm-adjusted p and the best case the seeds allow."""
     if math.isnan(p_holm):
-        return "undecided"
+        return Verdict.NO_DATA
     if p_holm <= alpha:
         if alternative == "greater" or (alternative == "two-sided" and diff > 0):
-            return "supports"
-        return "contradicts"
+            return Verdict.SUPPORTS
+        return Verdict.CONTRADICTS
     if min_p_holm > alpha:
-        return "cannot be decided with these seeds"
-    return "undecided"
+        return Verdict.UNREACHABLE
+    return Verdict.NOT_SIGNIFICANT
 
 
 def compare(
@@ -325,7 +343,7 @@ def compare(
     out["p_holm"] = holm(out["p"].to_numpy())
     out["min_p_holm"] = holm(out["min_p"].to_numpy())
     out["verdict"] = [
-        _verdict(d, ph, mph, alternative, alpha) for d, ph, mph in zip(out["diff"], out["p_holm"], out["min_p_holm"])
+        verdict(d, ph, mph, alternative, alpha) for d, ph, mph in zip(out["diff"], out["p_holm"], out["min_p_holm"])
     ]
     return out[COMPARE_COLUMNS].astype({"n_a": int, "n_b": int, "n_splits": int})
 
@@ -339,15 +357,16 @@ def verdict_sentence(row: pd.Series | dict, alpha: float = 0.05) -> str:
         f"{r['diff']:.1f}, Cliff's delta {r['cliffs_delta']:.2f}, {sided} exact p = {r['p']:.3g}, "
         f"Holm-corrected {r['p_holm']:.3g}"
     )
-    if r["verdict"] == "cannot be decided with these seeds":
+    if r["verdict"] == Verdict.UNREACHABLE:
         return (
             head + f"; with {r['n_a']} vs {r['n_b']} seeds the smallest possible {sided} p is "
             f"{r['min_p']:.3g}, and after the correction over the comparisons made at best "
             f"{r['min_p_holm']:.3g} > {alpha:g}: these seeds cannot reach significance."
         )
     words = {
-        "supports": f"significant at {alpha:g}: {r['a']} scores higher",
-        "contradicts": f"significant at {alpha:g}: {r['a']} scores lower",
-        "undecided": f"not significant at {alpha:g}",
+        Verdict.SUPPORTS: f"significant at {alpha:g}: {r['a']} scores higher",
+        Verdict.CONTRADICTS: f"significant at {alpha:g}: {r['a']} scores lower",
+        Verdict.NOT_SIGNIFICANT: f"not significant at {alpha:g}",
+        Verdict.NO_DATA: "no runs to test",
     }
-    return head + f"; {words[r['verdict']]}."
+    return head + f"; {words[Verdict(r['verdict'])]}."

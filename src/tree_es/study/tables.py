@@ -24,7 +24,7 @@ import pandas as pd
 
 from .. import config
 from ..experiments import Experiment, env_display
-from . import budget, growth, significance, stats
+from . import budget, growth, primary, stats
 from .aggregate import group_column, groups_in_order, main_runs, read_missing
 from .latex import cell_number, cell_steps, cell_wall, tex_escape, texttt
 
@@ -364,55 +364,55 @@ def improvement_latex(
     return "\n".join(lines + _notes([missing_text(missing, tex=True)])) + "\n"
 
 
-def significance_latex(summary: pd.DataFrame, missing: pd.DataFrame, alpha: float = 0.05, seed: int = 0) -> str:
-    """Exact permutation tests of each tree variant against each baseline, Holm-corrected over
-    all of them (tree_es.study.significance.compare), with effect sizes and verdicts."""
-    frame = summary.assign(env=[env_display(e, k) for e, k in zip(summary["env"], summary["env_kwargs"])])
-    tests = significance.compare(frame, alpha=alpha, seed=seed)
-    blocks = []
-    for env, rows in tests.groupby("env", sort=False):
-        blocks.append(
+def primary_latex(summary: pd.DataFrame, family: primary.Family, seed: int = 0) -> str:
+    """The verdict table: the registered primary comparisons (tree_es.study.primary) with raw
+    and Holm p, the smallest p their runs could give (raw and after Holm) and the verdict; a
+    plain statement when nothing is registered yet."""
+    tests = primary.family_tests(summary, family, seed)
+    caption = (
+        "The pre-registered primary comparisons: the only tests with a verdict, Holm's correction over "
+        f"these alone at level {family.alpha:g}. Smallest $p$: what the most extreme outcome would give "
+        "with these runs per arm, raw and after the correction; a comparison whose corrected smallest "
+        "$p$ exceeds the level could not be significant whatever the scores."
+    )
+    lines = _head("results/summary.csv, config/primary.yaml", caption, "tab:primary")
+    if tests.empty:
+        lines.append(
+            r"\emph{The primary family is not yet registered (\texttt{config/primary.yaml} lists "
+            f"{len(family.comparisons)} comparisons, none fixed): no comparison is tested and the chapter "
+            r"prints no verdict.}"
+        )
+        return "\n".join(lines) + "\n"
+    block = []
+    for r in tests.itertuples():
+        counts = r.statistic in ("solved", "walks")
+        est = (
+            f"{r.estimate_tree}/{r.n_tree} vs {r.estimate_baseline}/{r.n_baseline}"
+            if counts
+            else f"{cell_number(r.estimate_tree)} vs {cell_number(r.estimate_baseline)}"
+        )
+        block.append(
             [
-                [
-                    tex_escape(env) if i == 0 else "",
-                    tex_escape(r.a),
-                    tex_escape(r.b),
-                    f"{r.n_a}/{r.n_b}",
-                    cell_number(r.diff),
-                    cell_number(r.cliffs_delta, 2),
-                    f"{r.p:.3g}",
-                    f"{r.p_holm:.3g}",
-                    f"{r.min_p_holm:.3g}",
-                    tex_escape(r.verdict),
-                ]
-                for i, r in enumerate(rows.itertuples())
+                tex_escape(r.env),
+                f"{tex_escape(r.tree)} vs {tex_escape(r.baseline)}",
+                tex_escape(r.statistic),
+                tex_escape(r.alternative),
+                f"{r.n_tree}/{r.n_baseline} ({r.seeds})",
+                est,
+                f"{r.p:.3g}",
+                f"{r.p_holm:.3g}",
+                f"{r.min_p:.3g} / {r.min_p_holm:.3g}",
+                tex_escape(str(r.verdict)),
             ]
         )
-    lines = _head(
-        "results/summary.csv",
-        "Exact permutation tests (two-sided, difference of mean test returns) "
-        f"of each tree variant $X$ against each baseline $Y$, with Holm's correction over the {len(tests)} "
-        f"comparisons; $\\delta$: Cliff's delta; best $p_H$: the smallest corrected $p$ these seeds "
-        f"could give. Verdicts at level {alpha:g} for \\emph{{$X$ scores higher than $Y$}}.",
-        "tab:significance",
+    header = ["Task", "Tree vs baseline", "Statistic", "Sides", "Runs (reg.)", "Estimate", "$p$", "$p_H$"]
+    header += ["Smallest $p$ / $p_H$", "Verdict"]
+    lines += _tabular(header, [block], "llllrrrrrl")
+    note = (
+        "Runs: tree/baseline runs tested, pre-registered seeds per arm in brackets. Estimate: mean test "
+        "return per arm, or runs that count out of runs for a count statistic."
     )
-    if blocks:
-        header = [
-            "Environment",
-            "$X$",
-            "$Y$",
-            "$n_X/n_Y$",
-            "$\\bar X - \\bar Y$",
-            "$\\delta$",
-            "$p$",
-            "$p_H$",
-            "best $p_H$",
-            "Verdict",
-        ]
-        lines += _tabular(header, blocks, "lllrrrrrrl")
-    else:
-        lines.append(r"\emph{No environment has both tree and baseline runs.}")
-    return "\n".join(lines + _notes([missing_text(missing, tex=True)])) + "\n"
+    return "\n".join(lines + _notes([note])) + "\n"
 
 
 def aggregate_latex(
@@ -515,7 +515,7 @@ def growth_slugs(experiments: Sequence[Experiment]) -> list[str]:
     return list(dict.fromkeys(e.slug for e in experiments if e.role == "growth"))
 
 
-TABLES = ("results", "stats", "poi", "significance", "aggregate", "growth_counts", "hyperparameters")
+TABLES = ("results", "stats", "poi", "primary", "aggregate", "growth_counts", "hyperparameters")
 """The tables over all environments: paper/tables/{name}.tex (with results/summary.md and one
 results_{slug}.tex per environment, what the tables rule writes)."""
 
@@ -532,10 +532,12 @@ def write_tables(
     alpha: float = 0.05,
     seed: int = 0,
     growth_tables: dict[str, str | Path] | None = None,
+    primary_yaml: str | Path | None = None,
 ) -> None:
     """Write every table: `outputs` maps each of TABLES and markdown to its path, `per_env`
     each environment's slug to its results table, `growth_tables` each environment with
-    growth variants to its growth comparison. The comparison's tables read role model rows."""
+    growth variants to its growth comparison, `primary_yaml` the primary family
+    (config/primary.yaml). The comparison's tables read role model rows."""
     everything = pd.read_csv(summary_csv)
     all_missing = read_missing(missing_csv)
     summary, missing = main_runs(everything), main_runs(all_missing)
@@ -544,7 +546,7 @@ def write_tables(
         "results": results_latex(numbers, missing),
         "stats": stats_latex(summary, missing, reps, alpha, seed),
         "poi": improvement_latex(summary, missing, reps, alpha, seed),
-        "significance": significance_latex(summary, missing, alpha, seed),
+        "primary": primary_latex(summary, primary.load_family(primary_yaml), seed),
         "aggregate": aggregate_latex(summary, missing, reps, alpha, seed),
         "growth_counts": growth_counts_latex(everything, all_missing),
         "hyperparameters": hyperparameter_latex(experiments, table_source),

@@ -154,7 +154,10 @@ def runs_setup(frame: pd.DataFrame) -> tuple[dict[str, str], dict[str, str]] | N
     if not setup["machines"]:
         return None
     main, others = setup["machines"][0], setup["machines"][1:]
-    extra = f" on {main['runs']} of {setup['runs']} runs, and {len(others)} other CPU model(s)" if others else ""
+    extra = ""
+    if others:
+        names = ", ".join(f"{o['cpu']} ({o['runs']})" for o in others)
+        extra = f" on {main['runs']} of {setup['runs']} runs; the others on {names}"
     hardware = {
         "cores": str(main["cores"]),
         "cpu": f"{main['cpu']}{extra}",

@@ -22,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from ...experiments import env_display
-from .. import budget, flatness, growth, significance, stats
+from .. import budget, flatness, growth, primary, stats
 from ..aggregate import GROWTH_ROLE, TREE_PREFIX, best_run, growth_runs, main_runs, shown_run
 from ..latex import (
     MISSING,
@@ -57,7 +57,7 @@ from .data import (
     single_leaf,
     software_versions,
 )
-from .prose import BASELINE_NAMES, BASELINES, READINGS, VERDICTS, verdict
+from .prose import BASELINE_NAMES, BASELINES, EFFECT_PHRASES, READINGS, Effect, effect
 
 Macros = dict[str, str]
 
@@ -108,19 +108,26 @@ def global_macros(frame: pd.DataFrame, hardware: Mapping[str, str], software: Ma
         "NumLabels": str(frame["label"].nunique()),
         "NumSeeds": str(frame["seed"].nunique()),
         "SeedRange": fmt_seeds(frame["seed"]),
+        "SeedsByRow": prose.seeds_by_row(frame),
         "NumSolved": str(int(frame["solved"].sum())),
         "TotalEnvSteps": fmt_steps(_total(column(frame, budget.STEPS))),
         "TotalTrainEnvSteps": fmt_steps(_total(frame["env_steps"])),
         "TotalValEnvSteps": fmt_steps(_total(column(frame, "val_env_steps"))),
         "TotalRunHours": fmt_number(wall.sum() / 3600, 1),
-        "TotalCpuHours": fmt_number((wall * workers).sum() / 3600, 1),
+        "TotalWorkerHours": fmt_number((wall * workers).sum() / 3600, 1),
         "MedianRunMinutes": fmt_number(median(wall) / 60, 1),
         "LongestRunHours": fmt_number(longest / 3600, 2),
         "TotalRunTime": fmt_duration(wall.sum()),
-        "TotalCpuTime": fmt_duration((wall * workers).sum()),
+        "TotalWorkerTime": fmt_duration((wall * workers).sum()),
         "MedianRunTime": fmt_duration(median(wall)),
         "LongestRunTime": fmt_duration(longest),
     }
+    m["TimeSpent"] = prose.time_spent(
+        m["TotalRunTime"],
+        m["MedianRunTime"],
+        m["LongestRunTime"],
+        m["TotalWorkerTime"] if (workers > 1).any() else None,
+    )
     for key in ("cores", "cpu", "memory_gib", "os"):
         m["Hardware" + {"memory_gib": "MemoryGiB"}.get(key, key.capitalize())] = tex_escape(hardware.get(key, MISSING))
     for name in SOFTWARE:  # always all of them, so thesis.tex may name each
@@ -249,73 +256,69 @@ def fmt_p(p: float) -> str:
     return MISSING if isnan(p) else f"{p:.3g}"
 
 
-def _test_row(tests: pd.DataFrame, env: str, a: str | None, b: str) -> pd.Series | None:
-    rows = tests[(tests["env"] == env) & (tests["a"] == a) & (tests["b"] == b)]
-    return rows.iloc[0] if len(rows) else None
-
-
 def comparison_macros(
-    e: str, env: str, m: Mapping[str, str], summaries: pd.DataFrame, improvements: pd.DataFrame, tests: pd.DataFrame
-) -> tuple[Macros, dict[str, str]]:
-    """P(improvement) and the exact test of every tree/baseline pair on an env, and the best
-    tree against each baseline in words; also returns the verdict key per baseline."""
+    e: str, env: str, m: Mapping[str, str], summaries: pd.DataFrame, improvements: pd.DataFrame
+) -> tuple[Macros, dict[str, Effect]]:
+    """P(improvement) of every tree/baseline pair on an env with its Effect in words, and the best
+    tree against each baseline; also returns the Effect per baseline. Exploratory: no test."""
     out: Macros = {}
     rows = improvements[improvements["env"] == env]
+    below: dict[str, list[str]] = {}
     for r in rows.itertuples():
         pair = f"{e}{label_macro(r.label_x)}Vs{label_macro(r.label_y)}"
-        test = _test_row(tests, env, r.label_x, r.label_y)
+        kind = effect(r.poi, r.poi_lo, r.poi_hi)
         out.update(
             {
                 f"Poi{pair}": fmt_number(r.poi, 2),
                 f"PoiLo{pair}": fmt_number(r.poi_lo, 2),
                 f"PoiHi{pair}": fmt_number(r.poi_hi, 2),
-                f"TestP{pair}": fmt_p(test["p"] if test is not None else math.nan),
-                f"TestPHolm{pair}": fmt_p(test["p_holm"] if test is not None else math.nan),
-                f"Verdict{pair}": VERDICTS[verdict(test["verdict"] if test is not None else None)],
+                f"Effect{pair}": EFFECT_PHRASES[kind],
             }
         )
+        below.setdefault(str(r.label_x), []).append(str(r.label_y) if kind is Effect.BELOW_ALL else "")
+    ran = [b for b in BASELINES if (rows["label_y"] == b).any()]
+    losers = [textsf(t) for t, bs in below.items() if ran and sorted(bs) == sorted(ran)]
+    out[f"TreesBelowBaselines{e}"] = prose.trees_below_baselines(losers, ran)
     tree = best_tree_label(env, summaries)
     tree_row = summaries[(summaries["env"] == env) & (summaries["label"] == tree)]
     out[f"BestTree{e}"] = textsf(tree) if tree else MISSING
     out[f"BestTreeIqm{e}"] = fmt_number(tree_row["iqm"].iloc[0] if len(tree_row) else math.nan, 1)
     for base in BASELINES:  # always defined, so the discussion may name them
         out.setdefault(f"IqmTest{e}{label_macro(base)}", m.get(f"IqmTest{e}{label_macro(base)}", MISSING))
-    keys: dict[str, str] = {}
+    effects: dict[str, Effect] = {}
     for base in BASELINES:
         r = rows[(rows["label_x"] == tree) & (rows["label_y"] == base)]
         lo, hi, poi = (r["poi_lo"].iloc[0], r["poi_hi"].iloc[0], r["poi"].iloc[0]) if len(r) else (math.nan,) * 3
-        test = _test_row(tests, env, tree, base)
-        keys[base] = verdict(test["verdict"] if test is not None else None)
+        effects[base] = effect(poi, lo, hi)
         b = label_macro(base)
         out.update(
             {
-                f"TreeVs{b}Verdict{e}": VERDICTS[keys[base]],
+                f"TreeVs{b}Effect{e}": EFFECT_PHRASES[effects[base]],
                 f"TreeVs{b}Poi{e}": fmt_number(poi, 2),
                 f"TreeVs{b}PoiLo{e}": fmt_number(lo, 2),
                 f"TreeVs{b}PoiHi{e}": fmt_number(hi, 2),
-                f"TreeVs{b}PHolm{e}": fmt_p(test["p_holm"] if test is not None else math.nan),
             }
         )
-    out[f"Comparison{e}"], out[f"IqmComparison{e}"] = prose.comparison(e, tree, keys, {**m, **out})
-    absent = [BASELINE_NAMES[b].removeprefix("the ") for b in BASELINES if keys[b] == "none"]
+    out[f"Comparison{e}"], out[f"IqmComparison{e}"] = prose.comparison(e, tree, effects, {**m, **out})
+    absent = [BASELINE_NAMES[b].removeprefix("the ") for b in BASELINES if effects[b] is Effect.NONE]
     out[f"MissingBaselines{e}"] = (
         f"No run of the {' or the '.join(absent)} was made on this environment." if tree and absent else ""
     )
-    out[f"HypothesisReading{e}"] = READINGS[prose.reading(keys)]
-    return out, keys
+    out[f"HypothesisReading{e}"] = READINGS[prose.reading(effects)]
+    return out, effects
 
 
-def across_macros(frame: pd.DataFrame, discrete: list[str], verdicts: Mapping[str, Mapping[str, str]]) -> Macros:
-    """Trees overall, the perceptron = linear check over discrete envs, and the hypothesis."""
+def across_macros(
+    frame: pd.DataFrame, discrete: list[str], effects: Mapping[str, Mapping[str, Effect]], checks: int
+) -> Macros:
+    """Trees overall, the perceptron = linear check over discrete envs, and the exploratory
+    reading across environments (`effects`: sanity checks left out, `checks` of them)."""
     trees = _trees(frame)
     m = {
         "MedianNodesTrees": fmt_number(median(column(trees, "n_nodes")), 0),
         "MaxNodesTrees": fmt_number(_numeric(column(trees, "n_nodes")).max(), 0),
     }
-    single, envs = single_leaf(trees), trees["env_key"].to_numpy()
-    m["SingleLeafReading"] = prose.single_leaf_reading(
-        {env: (int(single[envs == env].sum()), int((envs == env).sum())) for env in pd.unique(envs)}
-    )
+    m["SingleLeafReading"] = prose.single_leaf_reading(single_leaf_counts(trees))
     pairs = [perceptron_matches_linear(frame[frame["env_key"] == env]) for env in discrete]
     same, both = sum(p[0] for p in pairs), sum(p[1] for p in pairs)
     m.update(
@@ -325,21 +328,35 @@ def across_macros(frame: pd.DataFrame, discrete: list[str], verdicts: Mapping[st
             "PerceptronLinearReading": prose.perceptron_linear_reading(same, both),
         }
     )
+    counts = {b: {k: sum(1 for keys in effects.values() if keys[b] is k) for k in Effect} for b in BASELINES}
     for base in BASELINES:
-        b = label_macro(base)
-        envs = {key: [env for env, keys in verdicts.items() if keys[base] == key] for key in VERDICTS}
-        for key, word in (
-            ("better", "Beats"),
-            ("tie", "Ties"),
-            ("worse", "Loses"),
-            ("none", "Lacks"),
-            ("undecidable", "Undecidable"),
-        ):
-            m[f"NumEnvsTree{word}{b}"] = str(len(envs[key]) + (len(envs["undecidable"]) if key == "tie" else 0))
-        m[f"NumEnvsWith{b}"] = str(len(verdicts) - len(envs["none"]))
-        m[f"EnvsTreeBeats{b}"] = join([texttt(x) for x in envs["better"]]) or "none"
-    m["HypothesisVerdict"] = prose.hypothesis([prose.reading(keys) for keys in verdicts.values()])
+        m[f"NumEnvsWith{label_macro(base)}"] = str(
+            frame.groupby("env_key")["label"].apply(lambda x, base=base: base in set(x)).sum()
+        )
+    m["ExploratoryReading"] = prose.exploratory_reading(counts, checks)
     return m
+
+
+def single_leaf_counts(trees: pd.DataFrame) -> dict[str, tuple[int, int, int]]:
+    """Per env (display name): (final models that are one leaf, of them runs whose tree grew, tree runs)."""
+    single, envs = single_leaf(trees), trees["env_key"].to_numpy()
+    grew = (pd.to_numeric(column(trees, "growths"), errors="coerce").fillna(0) > 0).to_numpy()
+    return {
+        env: (int(single[envs == env].sum()), int((single & grew)[envs == env].sum()), int((envs == env).sum()))
+        for env in pd.unique(envs)
+    }
+
+
+def primary_macros(frame: pd.DataFrame, family: primary.Family, seed: int) -> Macros:
+    """The pre-registered primary family: how many comparisons it lists and registers, and its reading."""
+    tests = primary.family_tests(frame.assign(env=frame["env"].astype(str)), family, seed)
+    return {
+        "NumPrimaryListed": str(len(family.comparisons)),
+        "NumPrimary": str(len(family.registered)),
+        "PrimaryAlpha": f"{family.alpha:g}",
+        "PrimaryReading": prose.primary_reading(tests, len(family.comparisons), family.alpha),
+        "HypothesisVerdict": prose.hypothesis(tests),
+    }
 
 
 def growth_macros(everything: pd.DataFrame) -> Macros:
@@ -418,14 +435,16 @@ def compute_numbers(
     seed: int = 0,
     curves: pd.DataFrame | None = None,
     sanity_checks: Sequence[str] = (),
+    family: primary.Family | None = None,
 ) -> Macros:
     """Macro name (without backslash) -> LaTeX text, for every number the chapter uses
-    (`curves`: results/curves.csv, for `curve_macros`). Environments named in
-    `sanity_checks` (as the chapter names them, e.g. CartPole-v1) keep their sections and
-    verdicts but are left out of the counts of the discussion and of the hypothesis's reading."""
+    (`curves`: results/curves.csv, for `curve_macros`; `family`: the pre-registered primary
+    family, tree_es.study.primary, none registered by default). Environments named in
+    `sanity_checks` (as the chapter names them, e.g. CartPole-v1) keep their sections but are
+    left out of the exploratory counts of the discussion."""
     everything = load_summary(summary)
     frame = main_runs(everything)
-    used = runs_setup(everything)  # the machines the runs trained on, not the one running this
+    used = runs_setup(frame)  # the machines the reported runs trained on, not the one running this
     m = global_macros(
         frame,
         hardware if hardware is not None else (used[0] if used else hardware_info()),
@@ -435,13 +454,10 @@ def compute_numbers(
     keyed = frame.assign(env=frame["env_key"])
     summaries = stats.summarize(keyed, by=("env", "label"), reps=reps, alpha=alpha, seed=seed)
     improvements = stats.improvement_table(keyed, reps=reps, alpha=alpha, seed=seed)
-    tests = significance.compare(keyed, alpha=alpha, seed=seed)
     m["ConfidencePct"] = fmt_percent(1 - alpha)
     m["BootstrapReps"] = fmt_int(reps)
-    m["NumComparisons"] = str(len(tests))
-    m["SignificanceLevel"] = f"{alpha:g}"
-    m["SeedsReading"] = prose.seeds_reading(tests, alpha)
-    verdicts: dict[str, dict[str, str]] = {}
+    m.update(primary_macros(frame, family or primary.Family(), seed))
+    effects: dict[str, dict[str, Effect]] = {}
     discrete: list[str] = []
     for env in envs_in_order(frame):
         group = frame[frame["env_key"] == env]
@@ -452,11 +468,11 @@ def compute_numbers(
         for label in labels_in_order(group["label"]):
             row = summaries[(summaries["env"] == env) & (summaries["label"] == label)].iloc[0]
             m.update(label_macros(e + label_macro(label), group[group["label"] == label], row))
-        more, verdicts[env] = comparison_macros(e, env, m, summaries, improvements, tests)
+        more, effects[env] = comparison_macros(e, env, m, summaries, improvements)
         m.update(more)
-    checks = [env for env in verdicts if env in set(sanity_checks)]
-    evidence = {env: keys for env, keys in verdicts.items() if env not in checks}
-    m.update(across_macros(frame, [env for env in discrete if env not in checks], evidence))
+    checks = [env for env in effects if env in set(sanity_checks)]
+    evidence = {env: keys for env, keys in effects.items() if env not in checks}
+    m.update(across_macros(frame, [env for env in discrete if env not in checks], evidence, len(checks)))
     m["SanityChecksReading"] = prose.sanity_checks_reading([texttt(env) for env in checks])
     m.update(growth_macros(everything))
     m.update(curve_macros(frame, curves))
@@ -479,12 +495,23 @@ def write_numbers(
     facts: Mapping[str, EnvFacts] | None = None,
     curves_csv: str | Path | None = None,
     sanity_checks: Sequence[str] = (),
+    primary_yaml: str | Path | None = None,
 ) -> Macros:
     """Write paper/generated/numbers.tex (one \\newcommand per number) and return the macros;
-    without `curves_csv` the curves' sentences are empty."""
+    without `curves_csv` the curves' sentences are empty, without `primary_yaml` (the primary
+    family, config/primary.yaml) no comparison is registered."""
     curves = pd.read_csv(curves_csv) if curves_csv else None
     numbers = compute_numbers(
-        pd.read_csv(summary_csv), hardware, software, facts, reps, alpha, seed, curves, sanity_checks
+        pd.read_csv(summary_csv),
+        hardware,
+        software,
+        facts,
+        reps,
+        alpha,
+        seed,
+        curves,
+        sanity_checks,
+        primary.load_family(primary_yaml),
     )
     out = Path(out_tex)
     out.parent.mkdir(parents=True, exist_ok=True)

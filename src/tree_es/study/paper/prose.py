@@ -10,49 +10,77 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
+from enum import StrEnum
 
 import pandas as pd
 
 from ...config import TrainConfig
 from .. import budget
 from ..aggregate import TREE_PREFIX
-from ..latex import MISSING, fmt_int, fmt_steps, isnan, join, label_macro, tex_escape, textsf, texttt
+from ..significance import Verdict
+from ..latex import MISSING, fmt_int, fmt_seeds, fmt_steps, isnan, join, label_macro, tex_escape, textsf, texttt
 from .data import as_bool, column, labels_in_order, median, single_leaf
 
 BASELINES = ("linear", "mlp")
 BASELINE_NAMES = {"linear": "the linear policy", "mlp": "the MLP"}
 
-VERDICTS = {
-    "better": "outperformed",
-    "worse": "was outperformed by",
-    "tie": "was not told apart from",
-    "undecidable": "could not, with these seeds, be told apart from",
-    "none": "could not be compared with",
+VERDICT_PHRASES: dict[Verdict, str] = {
+    Verdict.SUPPORTS: "scored significantly higher than",
+    Verdict.CONTRADICTS: "scored significantly lower than",
+    Verdict.NOT_SIGNIFICANT: "did not differ significantly from",
+    Verdict.UNREACHABLE: "could not, with the runs there are, reach significance against",
+    Verdict.NO_DATA: "had no runs to be tested against",
 }
-"""Verb phrase for "the tree ... the baseline", from the exact permutation test of the two
-models' test scores with Holm's correction over every comparison made
-(tree_es.study.significance.compare): significant with the tree ahead (better) or behind
-(worse); not significant (tie); or not significant because no outcome of so few seeds could
-be, after the correction (undecidable). The probability of improvement and its bootstrap CI
-are reported beside it as the effect size.
-"""
+"""Verb phrase for "the tree ... the baseline" in a pre-registered comparison
+(tree_es.study.primary), one per verdict kind; no other comparison gets a verdict."""
 
-TEST_KEYS = {
-    "supports": "better",
-    "contradicts": "worse",
-    "undecided": "tie",
-    "cannot be decided with these seeds": "undecidable",
+
+class Effect(StrEnum):
+    """How the runs of two models lie, from the probability of improvement and its interval:
+    the exploratory comparisons' only reading, never a verdict."""
+
+    ABOVE_ALL = "above all"  # every run of a above every run of b (PoI 1)
+    ABOVE = "above"  # the interval lies above one half
+    OVERLAP = "overlap"  # the interval holds one half
+    BELOW = "below"  # the interval lies below one half
+    BELOW_ALL = "below all"  # every run of a below every run of b (PoI 0)
+    NONE = "none"  # no runs of one of them
+
+
+EFFECT_PHRASES: dict[Effect, str] = {
+    Effect.ABOVE_ALL: "all scored above every run of",
+    Effect.ABOVE: "tended to score above those of",
+    Effect.OVERLAP: "overlapped with those of",
+    Effect.BELOW: "tended to score below those of",
+    Effect.BELOW_ALL: "all scored below every run of",
+    Effect.NONE: "had no runs to set beside those of",
 }
-"""VERDICTS key of each verdict word of tree_es.study.significance.compare."""
+"""Verb phrase for "the runs of the tree ... the baseline", one per Effect."""
+
+
+def effect(poi: float, lo: float, hi: float) -> Effect:
+    """The Effect of a probability of improvement with its confidence interval."""
+    if isnan(poi):
+        return Effect.NONE
+    if poi == 1.0:
+        return Effect.ABOVE_ALL
+    if poi == 0.0:
+        return Effect.BELOW_ALL
+    if lo > 0.5:
+        return Effect.ABOVE
+    if hi < 0.5:
+        return Effect.BELOW
+    return Effect.OVERLAP
 
 
 READINGS = {
-    "support": "as the hypothesis predicts",
-    "against": "contrary to what the hypothesis predicts",
-    "open": "which, with this number of seeds, neither confirms nor contradicts the hypothesis",
-    "none": "so the hypothesis cannot be judged on this environment",
+    "support": "in the direction the hypothesis predicts",
+    "against": "against the direction the hypothesis predicts",
+    "open": "in no direction these runs make clear",
+    "none": "so this environment says nothing about the hypothesis",
 }
-"""How an env's verdicts read against the hypothesis (a tree beats the continuous baselines)."""
+"""How an env's effects lie against the hypothesis (a tree beats the continuous baselines);
+a direction, not a verdict."""
 
 STAGNATION_PHRASES = {
     "train": "the best training score",
@@ -67,9 +95,26 @@ SPECIAL_VALUES = {"popsize": {0: r"pycma's default (\(4 + \lfloor 3 \ln n \rfloo
 """Config values that are not numbers of their kind, and how the prose names them."""
 
 
-def verdict(test_verdict: str | None) -> str:
-    """Key of VERDICTS for a verdict word of significance.compare (None: no comparison)."""
-    return "none" if test_verdict is None else TEST_KEYS[test_verdict]
+def time_spent(total: str, median: str, longest: str, worker_time: str | None) -> str:
+    """The runs' time as a clause: wall time summed over runs, and worker time only where some
+    run used more than one worker (wall time times workers; no CPU time is recorded)."""
+    text = f"{total} of wall time summed over runs (a median of {median} per run, the longest {longest})"
+    if worker_time is not None:
+        text += f", or {worker_time} of worker time (each run's wall time times its workers)"
+    return text
+
+
+def seeds_by_row(frame: pd.DataFrame) -> str:
+    """The seeds each experiment ran, grouped by environment: one range per env when its rows
+    agree, else one per experiment (no range is stated for rows that did not run it)."""
+    parts = []
+    for env, group in frame.groupby("env_key", sort=False):
+        sets = {str(x): fmt_seeds(g["seed"]) for x, g in group.groupby("experiment", sort=False)}
+        if len(set(sets.values())) == 1:
+            parts.append(f"{next(iter(sets.values()))} on {texttt(env)}")
+        else:
+            parts.append(join([f"{seeds} in {texttt(x)}" for x, seeds in sets.items()]) + f" on {texttt(env)}")
+    return "; ".join(parts)
 
 
 def stop_rule(frame: pd.DataFrame) -> str:
@@ -140,69 +185,140 @@ def config_phrase(frame: pd.DataFrame, name: str, kind: str) -> str:
     return " or ".join(words)
 
 
-def comparison(e: str, tree: str | None, keys: Mapping[str, str], m: Mapping[str, str]) -> tuple[str, str]:
-    """The best tree against each baseline that ran, in words: (verdicts, IQM scores).
+def comparison(e: str, tree: str | None, effects: Mapping[str, Effect], m: Mapping[str, str]) -> tuple[str, str]:
+    """How the best tree's runs lie against each baseline that ran, in words: (effects, IQM scores).
 
-    Only baselines with runs on the env are named; the text holds the numbers themselves
-    (already formatted from the data), so a macro that holds it can stand anywhere.
+    Exploratory: the probability of improvement and its interval, no test and no verdict. Only
+    baselines with runs on the env are named; the text holds the numbers themselves (already
+    formatted from the data), so a macro that holds it can stand anywhere.
     """
     if tree is None:
         return "no tree variant ran on this environment", "no tree variant ran"
-    ran = [b for b in BASELINES if keys.get(b, "none") != "none"]
-    head = f"the best tree variant, {textsf(tree)},"
+    ran = [b for b in BASELINES if effects.get(b, Effect.NONE) is not Effect.NONE]
+    head = f"the runs of the best tree variant, {textsf(tree)},"
     if not ran:
         return (
-            head + " had no continuous baseline to be compared with",
+            f"the best tree variant, {textsf(tree)}, had no continuous baseline to be set beside",
             f"the best tree variant reached {m[f'BestTreeIqm{e}']}",
         )
     parts = []
     for b in ran:
         i = label_macro(b)
         parts.append(
-            f"{m[f'TreeVs{i}Verdict{e}']} {BASELINE_NAMES[b]} (probability of improvement "
+            f"{EFFECT_PHRASES[effects[b]]} {BASELINE_NAMES[b]} (probability of improvement "
             f"{m[f'TreeVs{i}Poi{e}']}, {m['ConfidencePct']} CI {m[f'TreeVs{i}PoiLo{e}']} "
-            f"to {m[f'TreeVs{i}PoiHi{e}']}; exact permutation test, Holm-corrected "
-            f"\\(p = {m[f'TreeVs{i}PHolm{e}']}\\))"
+            f"to {m[f'TreeVs{i}PoiHi{e}']})"
         )
     scores = [f"the best tree variant reached {m[f'BestTreeIqm{e}']}"]
     scores += [f"{BASELINE_NAMES[b]} {m[f'IqmTest{e}{label_macro(b)}']}" for b in ran]
     return head + " " + join(parts), join(scores)
 
 
-def reading(keys: Mapping[str, str]) -> str:
-    """Key of READINGS from the verdicts of the best tree against each baseline."""
-    found = [k for k in keys.values() if k != "none"]
+def reading(effects: Mapping[str, Effect]) -> str:
+    """Key of READINGS from how the best tree's runs lie against each baseline."""
+    found = [k for k in effects.values() if k is not Effect.NONE]
     if not found:
         return "none"
-    if "worse" in found:
+    if any(k in (Effect.BELOW, Effect.BELOW_ALL) for k in found):
         return "against"
-    if all(k == "better" for k in found):
+    if all(k in (Effect.ABOVE, Effect.ABOVE_ALL) for k in found):
         return "support"
     return "open"
 
 
-def hypothesis(readings: Sequence[str]) -> str:
-    """One clause on the hypothesis over all envs, from each env's key of READINGS."""
-    judged = [r for r in readings if r != "none"]
-    n, support, against = len(judged), judged.count("support"), judged.count("against")
-    if n == 0:
-        return "the data cannot judge the hypothesis: no environment has runs of both a tree and a continuous baseline"
-    if support == n:
-        return "the data support the hypothesis on every environment where it could be tested"
-    if against == n:
-        return "the data contradict the hypothesis on every environment where it could be tested"
-    if support:
-        text = f"the data support the hypothesis on {support} of the {n} environments where it could be tested"
-        return text + (f", contradict it on {against}" if against else "") + " and leave it open on the rest"
-    if against:
-        return (
-            f"the data do not support the hypothesis: on no environment did the best tree beat "
-            f"every continuous baseline, and on {against} of {n} it lost to one"
-        )
+def trees_below_baselines(names: Sequence[str], baselines: Sequence[str]) -> str:
+    """A sentence naming the tree variants whose every run scored below every run of every
+    baseline (LaTeX names), as evidence against the hypothesis; empty when there are none."""
+    if not names or not baselines:
+        return ""
+    which = join([BASELINE_NAMES[b] for b in baselines])
+    every = "every run of both baselines" if len(baselines) == 2 else f"every run of {which}"
     return (
-        "the data neither support nor contradict the hypothesis: on no environment did the "
-        "seeds separate the best tree from the continuous baselines"
+        f"Every run of {join(list(names))} scored below {every} (probability of improvement 0.00): "
+        "on this environment these trees are evidence against the hypothesis, not for it."
     )
+
+
+def exploratory_reading(counts: Mapping[str, Mapping[Effect, int]], checks: int) -> str:
+    """The discussion's exploratory sentence per baseline: on how many environments the best
+    tree's runs lay above, overlapped or lay below the baseline's. `counts` maps a baseline to
+    the number of environments per Effect value (sanity checks already left out); `checks`
+    is the number of sanity-check environments left out."""
+    parts = []
+    for b in BASELINES:
+        c = counts.get(b, {})
+        n = sum(v for k, v in c.items() if k != Effect.NONE)
+        if n == 0:
+            continue
+        above = c.get(Effect.ABOVE_ALL, 0) + c.get(Effect.ABOVE, 0)
+        below = c.get(Effect.BELOW_ALL, 0) + c.get(Effect.BELOW, 0)
+        overlap = c.get(Effect.OVERLAP, 0)
+        where = "environment" if n == 1 else "environments"
+        parts.append(
+            f"against {BASELINE_NAMES[b]}, on {n} {where}, the best tree's runs lay above its runs on "
+            f"{above}, overlapped with them on {overlap} and lay below them on {below}"
+        )
+    if not parts:
+        return "No environment has runs of both a tree and a continuous baseline."
+    left = f" ({checks} sanity-check environment{'s' if checks != 1 else ''} left out)" if checks else ""
+    return "In the exploratory comparisons" + left + ", " + "; ".join(parts) + "."
+
+
+def primary_reading(tests: pd.DataFrame, listed: int, alpha: float) -> str:
+    """What the pre-registered primary family says: not registered yet, or its verdicts.
+
+    `tests` is tree_es.study.primary.family_tests (registered comparisons only), `listed` the
+    number of comparisons the family file lists."""
+    if tests.empty:
+        return (
+            "The primary family of comparisons is not yet registered "
+            f"({listed} comparison{'s are' if listed != 1 else ' is'} listed, none fixed), so this chapter "
+            "prints no verdict on the hypothesis: every comparison it reports is exploratory, an effect "
+            "size with its interval."
+        )
+    k = len(tests)
+    kinds = [Verdict(v) for v in tests["verdict"]]
+    if k == 1:
+        one = {
+            Verdict.SUPPORTS: "supports the hypothesis",
+            Verdict.CONTRADICTS: "contradicts the hypothesis",
+            Verdict.NOT_SIGNIFICANT: "is not significant",
+            Verdict.UNREACHABLE: "could not have reached significance with the runs there are",
+            Verdict.NO_DATA: "has no runs yet",
+        }[kinds[0]]
+        return f"The one pre-registered primary comparison, tested at level {alpha:g} (Table~\\ref{{tab:primary}}), {one}."
+    counts = {v: kinds.count(v) for v in Verdict}
+    said = [
+        f"{counts[Verdict.SUPPORTS]} support the hypothesis",
+        f"{counts[Verdict.CONTRADICTS]} contradict it",
+        f"{counts[Verdict.NOT_SIGNIFICANT]} are not significant",
+    ]
+    if counts[Verdict.UNREACHABLE]:
+        said.append(f"{counts[Verdict.UNREACHABLE]} could not have reached significance with the runs there are")
+    if counts[Verdict.NO_DATA]:
+        said.append(f"{counts[Verdict.NO_DATA]} have no runs yet")
+    return (
+        f"Of the {k} pre-registered primary comparisons, tested with Holm's correction over these {k} at "
+        f"level {alpha:g} (Table~\\ref{{tab:primary}}), " + join(said) + "."
+    )
+
+
+def hypothesis(tests: pd.DataFrame) -> str:
+    """One clause on the hypothesis from the primary family's verdicts (none: not judged)."""
+    if tests.empty:
+        return "the chapter does not judge the hypothesis until its primary comparisons are registered"
+    kinds = [Verdict(v) for v in tests["verdict"]]
+    n, support, against = len(kinds), kinds.count(Verdict.SUPPORTS), kinds.count(Verdict.CONTRADICTS)
+    if support == n:
+        return "the primary comparisons support the hypothesis on every task they test"
+    if against == n:
+        return "the primary comparisons contradict the hypothesis on every task they test"
+    if support or against:
+        return (
+            f"the primary comparisons support the hypothesis on {support} of the {n} tasks they test "
+            f"and contradict it on {against}"
+        )
+    return "no primary comparison is significant: the data neither support nor contradict the hypothesis"
 
 
 def sanity_checks_reading(names: Sequence[str]) -> str:
@@ -212,29 +328,8 @@ def sanity_checks_reading(names: Sequence[str]) -> str:
     are = "is a sanity check" if len(names) == 1 else "are sanity checks"
     return (
         f"{join(list(names))} {are} of the pipeline (Section~\\ref{{sec:setup}}): "
-        f"{'its verdicts stand' if len(names) == 1 else 'their verdicts stand'} in the tables, "
-        "but they are left out of these counts and of the reading of the hypothesis."
-    )
-
-
-def seeds_reading(tests: pd.DataFrame, alpha: float) -> str:
-    """Whether the seeds could reach significance at all, from significance.compare's rows."""
-    n = len(tests)
-    if n == 0:
-        return "No tree variant and continuous baseline ran on the same environment, so no test was made."
-    cannot = int((tests["verdict"] == "cannot be decided with these seeds").sum())
-    head = (
-        f"Each tree variant was compared with each continuous baseline by an exact permutation test "
-        f"of the difference of mean test scores (two-sided), with Holm's correction over the {n} "
-        f"comparisons made"
-    )
-    if cannot == 0:
-        return head + "."
-    which = "none" if cannot < n else "any"
-    return (
-        head + f"; {cannot} of them could not have reached significance at {alpha:g} with the seeds run, "
-        f"whatever the scores: the smallest p-value an exact test can give with so few runs, once "
-        f"corrected, is above {alpha:g}" + ("" if which == "none" else ", so no verdict here can be significant") + "."
+        f"{'its results stand' if len(names) == 1 else 'their results stand'} in the tables, "
+        "but they are left out of these counts and of the across-environment aggregate."
     )
 
 
@@ -250,19 +345,34 @@ def perceptron_linear_reading(same: int, both: int) -> str:
     )
 
 
-def single_leaf_reading(counts: Mapping[str, tuple[int, int]]) -> str:
-    """Which final trees never split, as a sentence; `counts` maps an env's display name to
-    (single-leaf runs, tree runs). A single leaf is its leaf model alone (thesis sec. 2.1):
-    a constant, linear or perceptron policy, whose score says nothing about splitting."""
+def single_leaf_reading(counts: Mapping[str, tuple[int, int, int]]) -> str:
+    """Which final models are a single leaf, as a sentence; `counts` maps an env's display name
+    to (final models that are one leaf, of them runs whose tree grew, tree runs). A single leaf is
+    its leaf model alone (thesis sec. 2.1): a constant, linear or perceptron policy, whose score
+    says nothing about splitting. A run whose tree grew can still end with one leaf, when no
+    grown tree beat the one-leaf incumbent on the validation episodes."""
     single = {env: c for env, c in counts.items() if c[0] > 0}
     if not single:
         return "Every final tree has at least one split."
-    k, n = sum(c[0] for c in single.values()), sum(c[1] for c in counts.values())
-    where = join([rf"{c[0]} of {c[1]} on {texttt(env)}" for env, c in single.items()])
-    return (
-        f"Of the {n} final trees, {k} {'is' if k == 1 else 'are'} a single leaf that never split ({where}); such a tree is "
-        "its leaf's model alone, a constant, linear or perceptron policy, so on those seeds a tree "
-        "variant's score is evidence about its leaf model and not about splitting."
+    k, n = sum(c[0] for c in single.values()), sum(c[2] for c in counts.values())
+    grew = sum(c[1] for c in single.values())
+    where = join([rf"{c[0]} of {c[2]} on {texttt(env)}" for env, c in single.items()])
+    text = f"Of the {n} final trees, {k} {'is' if k == 1 else 'are'} a single leaf ({where})"
+    if grew == k:
+        text += (
+            "; in each of these runs the tree grew, but no grown tree beat the one-leaf incumbent on the "
+            "validation episodes, so the run kept it"
+        )
+    elif grew:
+        text += (
+            f"; in {grew} of these runs the tree grew, but no grown tree beat the one-leaf incumbent on the "
+            "validation episodes, and in the others it never grew"
+        )
+    else:
+        text += "; these trees never grew"
+    return text + (
+        ". Such a tree is its leaf's model alone, a constant, linear or perceptron policy, so on those "
+        "seeds a tree variant's score is evidence about its leaf model and not about splitting."
     )
 
 
@@ -296,8 +406,14 @@ def label_sentence(e: str, label: str, g: pd.DataFrame, has_threshold: bool) -> 
             text += rf" (\MedianNodesPruned{el} once unvisited branches are pruned)"
         if "depth" in g.columns:
             text += rf" and a median depth of \MedianDepth{el}"
-        if single_leaf(g).any():
-            text += rf"; \SingleLeaf{el} of its \Runs{el} runs ended as a single leaf, with no split"
+        single = single_leaf(g)
+        if single.any():
+            grew = single & (pd.to_numeric(column(g, "growths"), errors="coerce").fillna(0) > 0).to_numpy()
+            text += rf"; the final model of \SingleLeaf{el} of its \Runs{el} runs is a single leaf"
+            if grew[single].all():
+                text += ", kept because no grown tree beat it on the validation episodes"
+            elif not grew.any():
+                text += ", a tree that never grew"
     if has_threshold and g["solved"].any() and budget.STEPS_TO_SOLVE in g.columns:
         text += (
             rf"; the solved runs needed a median of \MedianStepsToSolve{el} environment steps, "

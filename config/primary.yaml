@@ -1,0 +1,44 @@
+# The pre-registered primary family of the thesis chapter: the only comparisons that get a
+# verdict. Holm's correction runs over the registered comparisons (registered: true) and no
+# others; every other comparison in the chapter is exploratory (effect sizes, no verdict).
+# Read and checked by tree_es.study.primary.load_family (keys, allowed values, what each holds:
+# its docstring and docs/paper.md, "The primary family"). Fix a comparison before its runs
+# are scored: choose its seeds from a power analysis on tuning runs
+# (tree_es.study.power.permutation_power / count_power), then set registered: true.
+#
+# Keys of a comparison:
+#   name         unique (letters, digits, - and _)
+#   registered   true once fixed; false: listed, not tested, no verdict
+#   env          the env id both experiments ran on
+#   tree         the tree experiment (a row of an experiments table)
+#   baseline     the baseline experiment
+#   statistic    mean (test mean per run, exact permutation test of the difference of means),
+#                solved or walks (runs that solve / walk, exact test on the counts)
+#   test         for solved / walks: fisher (default) or barnard
+#   alternative  greater, less or two-sided
+#   reason       why this sidedness, in one sentence
+#   seeds        runs per arm, fixed before the runs were scored
+#                (tests/test_seed_protocol.py fails when an arm's table row plans fewer)
+
+alpha: 0.05
+
+comparisons:
+  # To be registered after tuning: the lead fills in the arms, statistic and seeds.
+  - name: lander
+    registered: false
+    env: LunarLander-v3
+    # tree: thesis_lander_tree_...
+    # baseline: thesis_lander_...
+    # statistic: mean
+    # alternative: greater
+    # reason: the hypothesis predicts the tree ahead; a tree behind is not a finding it makes
+    # seeds: 10
+  - name: walker
+    registered: false
+    env: BipedalWalker-v3
+  - name: hardcore
+    registered: false
+    env: BipedalWalkerHardcore-v3
+  - name: pendulum
+    registered: false
+    env: Pendulum-v1
