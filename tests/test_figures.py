@@ -411,6 +411,7 @@ def test_compare_prints_the_table_and_draws_curves_and_scores_of_any_run_folders
 
 def test_across_figure_draws_one_profile_and_one_iqm_point_per_label(results):
     data = FigureData.read(results / "summary.csv", results / "missing.csv")
+    data.anchors = {"CartPole-v1": 425.0}  # random 425 .. threshold 475: 450 is 0.5, 475 is 1
     with style.use():
         fig = figures.draw("across", data, None, FigureOptions(reps=30))
     left, right = fig.axes
@@ -418,9 +419,19 @@ def test_across_figure_draws_one_profile_and_one_iqm_point_per_label(results):
     profiles = [ln for ln in right.get_lines() if (ln.get_gid() or "").startswith("profile:")]
     assert [ln.get_label() for ln in profiles] == ["tree/linear", "mlp"]
     assert [ln.get_color() for ln in profiles] == [style.color("tree/linear"), style.color("mlp")]
-    # each label has a run at 450 (the env's worst: 0) and one at 475 (the threshold: 1): at tau = 0 one of two is above
+    # each label has a run at 450 (0.5) and one at 475 (1): at tau = 0 both are above the random policy
     mlp = profiles[1]
-    assert mlp.get_ydata()[0] == 0.5 and mlp.get_linestyle() == "--"
+    assert mlp.get_ydata()[0] == 1.0 and mlp.get_linestyle() == "--"
+    # the legend sits outside the axes, clear of the data
+    assert right.get_legend().get_bbox_to_anchor().x0 >= right.get_window_extent().x1 - 1
+
+
+def test_across_figure_leaves_out_the_sanity_checks(results):
+    data = FigureData.read(results / "summary.csv", results / "missing.csv")
+    data.anchors = {"CartPole-v1": 425.0}
+    with style.use():
+        fig = figures.draw("across", data, None, FigureOptions(reps=30, sanity_checks=("CartPole-v1",)))
+    assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == []
 
 
 def test_score_boxes_show_one_point_per_run_and_the_iqm(results):

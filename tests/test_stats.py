@@ -274,34 +274,58 @@ def test_improvement_table_of_no_pairs_is_empty(summary):
     assert table.empty and list(table.columns) == list(stats.IMPROVEMENT_COLUMNS)
 
 
-def test_normalized_scores_put_worst_run_at_zero_and_threshold_at_one(summary):
-    norm = stats.normalized_scores(summary)
-    a = summary.assign(norm=norm)
-    np.testing.assert_allclose(a.loc[a.label == "tree/linear", "norm"], [0.5, 0.75, 1.0])  # A: 1 .. 5 (no threshold)
-    np.testing.assert_allclose(a.loc[a.label == "linear", "norm"], [0.25, 0.25])
-    with_threshold = pd.DataFrame(
-        {"env": ["C"] * 3, "label": ["x"] * 3, "test_mean": [0.0, 5.0, 10.0], "solve_threshold": [20.0] * 3}
+def _anchored() -> pd.DataFrame:
+    """Two envs with fixed anchors: A (random 0, threshold 10), B (random -100, threshold 100);
+    x and y ran on both, z only on A, and the sanity check S has every run above its threshold."""
+    rows = [
+        ("A", "x", [2.0, 4.0, 6.0]),
+        ("A", "y", [1.0, 1.0, 3.0]),
+        ("A", "z", [9.0]),
+        ("B", "x", [0.0, 50.0]),
+        ("B", "y", [-100.0, 100.0]),
+        ("S", "x", [482.1, 500.0]),
+        ("S", "y", [490.0, 499.0]),
+    ]
+    thresholds = {"A": 10.0, "B": 100.0, "S": 475.0}
+    return pd.DataFrame(
+        [
+            {"env": env, "label": label, "seed": i, "test_mean": x, "solve_threshold": thresholds[env]}
+            for env, label, scores in rows
+            for i, x in enumerate(scores)
+        ]
     )
-    np.testing.assert_allclose(stats.normalized_scores(with_threshold), [0.0, 0.25, 0.5])
-    flat = pd.DataFrame({"env": ["D", "D"], "label": ["x", "x"], "test_mean": [3.0, 3.0]})
-    assert stats.normalized_scores(flat).isna().all()  # no scale: left out, not divided by zero
 
 
-def test_aggregate_table_pools_environments_by_label(summary):
-    table = stats.aggregate_table(summary, reps=REPS).set_index("label")
-    assert list(table.columns) == list(stats.AGGREGATE_COLUMNS)[1:]
-    assert (table.loc["tree/linear", "n_envs"], table.loc["tree/linear", "n"]) == (1, 3)
-    assert table.loc["tree/linear", "iqm"] == pytest.approx(0.75)
-    # mlp: its only run on A is NaN, so A is left out; on B it scored 0 and 1 of B's 0 .. 1
-    assert (table.loc["mlp", "n_envs"], table.loc["mlp", "iqm"]) == (1, 0.5)
-    assert (
-        table.loc["tree/constant", "iqm_lo"],
-        table.loc["tree/constant", "iqm_hi"],
-    ) == stats.stratified_bootstrap_ci({"A": [0.0, 0.25]}, reps=REPS)[1:]
+ANCHORS = {"A": 0.0, "B": -100.0, "S": 22.9}
 
 
-def test_aggregate_profiles_weigh_environments_equally(summary):
-    profiles = stats.aggregate_profiles(summary, [0.5], reps=REPS)
-    assert list(profiles.columns) == list(stats.PROFILE_COLUMNS)
-    by_label = profiles.set_index("label")["fraction"]
-    assert by_label["tree/linear"] == pytest.approx(2 / 3) and by_label["mlp"] == 0.5
+def test_normalized_scores_put_the_random_policy_at_zero_and_the_threshold_at_one():
+    frame = _anchored()
+    norm = frame.assign(norm=stats.normalized_scores(frame, ANCHORS))
+    np.testing.assert_allclose(norm.loc[(norm.env == "A") & (norm.label == "x"), "norm"], [0.2, 0.4, 0.6])
+    np.testing.assert_allclose(norm.loc[(norm.env == "B") & (norm.label == "y"), "norm"], [0.0, 1.0])
+    # a run between the random policy and the threshold scores in [0, 1]
+    between = norm[(frame.test_mean >= frame.env.map(ANCHORS)) & (frame.test_mean <= frame.solve_threshold)]
+    assert len(between) == 11 and between["norm"].between(0.0, 1.0).all()
+    # every run above the threshold (CartPole's 482.1 > 475): a better run still scores higher, above 1
+    s = norm[norm.env == "S"].sort_values("test_mean")["norm"].to_numpy()
+    assert (np.diff(s) > 0).all() and (s > 1).all()
+    # no anchor, or no threshold above it: no scale
+    assert stats.normalized_scores(frame, {"A": 0.0})[frame.env != "A"].isna().all()
+    assert stats.normalized_scores(frame.assign(solve_threshold=-200.0), ANCHORS).isna().all()
+
+
+def test_the_aggregate_pools_one_environment_set_for_every_model_without_the_sanity_checks():
+    frame = _anchored()
+    pooled, envs, dropped = stats.aggregate_set(frame, ANCHORS, exclude=["S"])
+    assert envs == ["A", "B"] and dropped == ["z"]  # z ran on A only
+    assert set(pooled["label"]) == {"x", "y"} and "S" not in set(pooled["env"])
+    table = stats.aggregate_table(frame, ANCHORS, reps=REPS, exclude=["S"]).set_index("label")
+    assert list(table.index) == ["x", "y"]
+    assert table["n_envs"].tolist() == [2, 2] and table["n"].tolist() == [5, 5]
+    # x: 0.2, 0.4, 0.6 on A and 0.5, 0.75 on B; IQM of the five (trim one each end) = 0.5
+    assert table.loc["x", "iqm"] == pytest.approx(stats.iqm([0.2, 0.4, 0.6, 0.5, 0.75]))
+    profiles = stats.aggregate_profiles(frame, ANCHORS, [0.0], reps=REPS, exclude=["S"]).set_index("label")
+    # at tau = 0 the profile counts the runs above the random policy, env by env: not a floor of 0.58
+    assert profiles.loc["x", "fraction"] == pytest.approx(1.0)
+    assert profiles.loc["y", "fraction"] == pytest.approx((1.0 + 0.5) / 2)

@@ -393,9 +393,13 @@ def test_normalized_scores_coerce_unreadable_cells_and_scale_a_single_run() -> N
             "solve_threshold": pd.Series([8.0, "n/a", 8.0, 10.0], dtype=object),
         }
     )
-    got = stats.normalized_scores(summary)
-    # A: 0 .. threshold 8, the unreadable score is NaN; B's one run is its env's worst: 0
-    np.testing.assert_array_equal(got.to_numpy(), [0.0, np.nan, 0.5, 0.0])
+    got = stats.normalized_scores(summary, {"A": 0.0, "B": 0.0})
+    # A: random 0 .. threshold 8, the unreadable score is NaN; B's one run: 2 of 0 .. 10
+    np.testing.assert_array_equal(got.to_numpy(), [0.0, np.nan, 0.5, 0.2])
+
+
+POOLED = {"A": -5.0, "B": 5.0}
+"""Random-policy anchors of `_pooled`'s envs (thresholds 20 and 30)."""
 
 
 def _pooled(env: str = "env") -> pd.DataFrame:
@@ -403,50 +407,56 @@ def _pooled(env: str = "env") -> pd.DataFrame:
     rows = []
     for e, shift in (("B", 10.0), ("A", 0.0)):
         for i, (x, y) in enumerate(zip(X, Y)):
-            rows.append({env: e, "label": "tree/constant", "test_mean": x + shift})
-            rows.append({env: e, "label": "linear", "test_mean": y * (i % 3) + shift})
-            rows.append({env: e, "label": "mlp", "test_mean": math.nan})
+            for label, score in (("tree/constant", x + shift), ("linear", y * (i % 3) + shift), ("mlp", math.nan)):
+                rows.append({env: e, "label": label, "test_mean": score, "solve_threshold": 20.0 + shift})
     return pd.DataFrame(rows)
 
 
 def test_aggregate_table_labels_in_order_envs_counted_defaults_and_seed() -> None:
     summary = _pooled()
-    table = stats.aggregate_table(summary, reps=300)
+    table = stats.aggregate_table(summary, POOLED, reps=300)
     assert table["label"].tolist() == ["tree/constant", "linear", "mlp"]  # as the summary lists them
     assert table["n_envs"].tolist() == [2, 2, 0] and table["n"].tolist() == [16, 16, 0]
     assert table.iloc[2, 3:].isna().all()  # no finite score: NaN, not an error
     # each env's runs resampled within the env
-    norm = summary.assign(norm=stats.normalized_scores(summary))
+    norm = summary.assign(norm=stats.normalized_scores(summary, POOLED))
     tasks = {e: norm.loc[(norm.env == e) & (norm.label == "linear"), "norm"].to_numpy() for e in ("A", "B")}
     assert tuple(table.iloc[1, 3:]) == stats.stratified_bootstrap_ci(tasks, stats.iqm, 300, 0.05, 0)
-    default = stats.aggregate_table(summary)
-    pd.testing.assert_frame_equal(default, stats.aggregate_table(summary, reps=2000, alpha=0.05, seed=0))
-    assert not default.equals(stats.aggregate_table(summary, reps=2001))
-    assert not default.equals(stats.aggregate_table(summary, seed=7))
+    default = stats.aggregate_table(summary, POOLED)
+    pd.testing.assert_frame_equal(default, stats.aggregate_table(summary, POOLED, reps=2000, alpha=0.05, seed=0))
+    assert not default.equals(stats.aggregate_table(summary, POOLED, reps=2001))
+    assert not default.equals(stats.aggregate_table(summary, POOLED, seed=7))
     # another name for the env column
-    renamed = stats.aggregate_table(_pooled("task"), env="task", reps=300)
+    renamed = stats.aggregate_table(_pooled("task"), POOLED, env="task", reps=300)
     pd.testing.assert_frame_equal(renamed, table)
 
 
 def test_aggregate_profiles_defaults_seed_index_and_empty() -> None:
     summary = _pooled()
     taus = [0.25, 0.5, 0.75]
-    profiles = stats.aggregate_profiles(summary, taus, reps=300)
+    profiles = stats.aggregate_profiles(summary, POOLED, taus, reps=300)
     assert profiles["label"].tolist() == ["tree/constant"] * 3 + ["linear"] * 3 + ["mlp"] * 3
     pd.testing.assert_index_equal(profiles.index, pd.RangeIndex(9))
     # 15 runs an env: bands fine enough to tell the resampling apart
-    fine = pd.DataFrame([{"env": e, "label": "x", "test_mean": z * (1 + k)} for k, e in enumerate("AB") for z in Z])
+    fine = pd.DataFrame(
+        [
+            {"env": e, "label": "x", "test_mean": z * (1 + k), "solve_threshold": 3.0 * (1 + k)}
+            for k, e in enumerate("AB")
+            for z in Z
+        ]
+    )
+    anchors = {"A": float(np.min(Z)), "B": 2 * float(np.min(Z))}
     grid = np.linspace(0.02, 0.98, 49)  # seeds other than 5 differ from it at 20 or more of these taus
-    tasks = {e: stats.normalized_scores(fine)[fine.env == e].to_numpy() for e in ("A", "B")}
+    tasks = {e: stats.normalized_scores(fine, anchors)[fine.env == e].to_numpy() for e in ("A", "B")}
     _, lo, hi = stats.performance_profile_ci(tasks, grid, 300, 0.05, 5)
-    got = stats.aggregate_profiles(fine, grid, reps=300, seed=5)
+    got = stats.aggregate_profiles(fine, anchors, grid, reps=300, seed=5)
     np.testing.assert_array_equal(got["lo"], lo)
     np.testing.assert_array_equal(got["hi"], hi)
-    default = stats.aggregate_profiles(fine, grid)
-    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(fine, grid, reps=2000, alpha=0.05, seed=0))
+    default = stats.aggregate_profiles(fine, anchors, grid)
+    pd.testing.assert_frame_equal(default, stats.aggregate_profiles(fine, anchors, grid, reps=2000, alpha=0.05, seed=0))
     for other in ({"reps": 2001}, {"seed": 1}, {"seed": 7}):
-        assert not default.equals(stats.aggregate_profiles(fine, grid, **other)), other
-    empty = stats.aggregate_profiles(summary.iloc[:0], taus)
+        assert not default.equals(stats.aggregate_profiles(fine, anchors, grid, **other)), other
+    empty = stats.aggregate_profiles(summary.iloc[:0], POOLED, taus)
     assert empty.empty and list(empty.columns) == list(stats.PROFILE_COLUMNS)
 
 

@@ -281,16 +281,17 @@ def test_primary_table_says_when_nothing_is_registered(results):
     assert r"\begin{tabular}" not in tex and r"\label{tab:primary}" in tex
 
 
-def test_aggregate_table_pools_normalized_scores(results):
+def test_aggregate_table_pools_scores_on_fixed_anchors(results):
     from tree_es.study import stats
 
     summary, missing = _frames(results)
-    tex = tables.aggregate_latex(summary, missing, reps=50)
-    expected = stats.aggregate_table(summary.assign(env=summary["slug"]), reps=50).set_index("label")
+    anchors = {"CartPole-v1": 20.0}  # Pendulum has no anchor: it is not pooled
+    tex = tables.aggregate_latex(summary, missing, anchors, reps=50)
     rows = {r[0]: r for r in _rows(tex)}
-    assert list(rows) == ["tree/linear", "linear", "mlp"]  # the thesis's order
-    for label, r in rows.items():
-        e = expected.loc[label]
-        assert r[1:4] == [str(int(e["n_envs"])), str(int(e["n"])), latex.cell_number(e["iqm"], 2)]
-    # CartPole (threshold 475): mlp's 110 and 150 are its worst runs' scale bottom -> 0 and 0.11
-    assert rows["mlp"][3] == f"{stats.iqm([0.0, 40 / 365]):.2f}"
+    assert list(rows) == ["tree/linear", "mlp"]  # the thesis's order; linear ran on Pendulum only
+    assert "Left out, for want of runs on every pooled environment: linear." in tex
+    # mlp's 110 and 150 on CartPole's scale, random 20 .. threshold 475
+    assert rows["mlp"][1:3] == ["2", f"{stats.iqm([90 / 455, 130 / 455]):.2f}"]
+    assert r"Environments pooled (\texttt{CartPole-v1})" in tex
+    checked = tables.aggregate_latex(summary, missing, anchors, exclude=["CartPole-v1"], reps=50)
+    assert "No environment has a random-policy anchor" in checked and "Sanity checks left out" in checked

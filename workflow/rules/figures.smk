@@ -5,6 +5,22 @@
 # code it runs changes (FIGURE_CODE: the figures package and everything it imports).
 from tree_es.study.figures import FIGURES
 
+# The random policy's returns per environment: the aggregate's fixed 0 (tree_es.study.anchors).
+RANDOM_POLICY = "results/random_policy.csv"
+
+
+rule random_policy:
+    output:
+        RANDOM_POLICY,
+    log:
+        "logs/random_policy.log",
+    localrule: True
+    params:
+        envs=[(slug, e.config.env, e.config.env_kwargs) for slug, e in {e.slug: e for e in REPORTED}.items()],
+    script:
+        "../scripts/random_policy.py"
+
+
 for kind in FIGURES.values():
 
     rule:
@@ -12,6 +28,7 @@ for kind in FIGURES.values():
             f"figure_{kind.name}"
         input:
             **({"curves": "results/curves.csv"} if kind.curves else {}),
+            **({"anchors": RANDOM_POLICY} if kind.anchors else {}),
             summary="results/summary.csv",
             missing="results/missing.csv",
         output:
@@ -33,7 +50,7 @@ for kind in FIGURES.values():
             caption=lambda wildcards, kind=kind: kind.report.format(
                 env=ENV_NAME.get(wildcards.get("slug"), "every environment")
             ),
-            options=FIGURE_OPTIONS,
+            options={**FIGURE_OPTIONS, "sanity_checks": config["sanity_checks"]},
             code=FIGURE_CODE,
         script:
             "../scripts/figure.py"

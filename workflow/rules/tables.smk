@@ -16,6 +16,7 @@ rule tables_results:
         shipped=SHIPPED_TABLES,
         schema=EXPERIMENTS_SCHEMA,
         primary=PRIMARY_FAMILY,
+        anchors=RANDOM_POLICY,
     output:
         **{name: f"paper/tables/{name}.tex" for name in TABLES},
         markdown="results/summary.md",
@@ -28,6 +29,7 @@ rule tables_results:
         slugs=SLUGS,
         growth_slugs=GROWTH_SLUGS,
         stats=config["stats"],
+        sanity_checks=config["sanity_checks"],
         code=TABLE_CODE,
     script:
         "../scripts/tables.py"

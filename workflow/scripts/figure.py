@@ -13,4 +13,5 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         [snakemake.output.pdf, snakemake.output.png],
         slug=snakemake.wildcards.get("slug"),
         options=snakemake.params.options,
+        anchors_csv=snakemake.input.get("anchors"),
     )

@@ -17,5 +17,7 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         dict(zip(snakemake.params.slugs, out.per_env)),
         growth_tables=dict(zip(snakemake.params.growth_slugs, out.growth)),
         primary_yaml=snakemake.input.primary,
+        anchors_csv=snakemake.input.anchors,
+        sanity_checks=snakemake.params.sanity_checks,
         **snakemake.params.stats,
     )

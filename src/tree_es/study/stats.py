@@ -314,28 +314,53 @@ def improvement_table(
 
 
 def normalized_scores(
-    summary: pd.DataFrame, score: str = "test_mean", env: str = "env", threshold: str = "solve_threshold"
+    summary: pd.DataFrame,
+    anchors: Mapping[str, float],
+    score: str = "test_mean",
+    env: str = "env",
+    threshold: str = "solve_threshold",
 ) -> pd.Series:
-    """Each run's score on its env's scale (``normalize``): 0 is the env's worst run, 1 its solve
-    threshold, or its best run where it has none. Runs of an env whose scale is empty (every
-    run scored the same, no threshold above it) are NaN."""
+    """Each run's score on its env's fixed scale (``normalize``): 0 the random policy's mean
+    return (``anchors[env]``, tree_es.study.anchors), 1 the env's solve threshold. The anchors
+    do not depend on the runs, so a better run always scores higher. Runs of an env with no
+    anchor, no threshold, or a threshold at or below the random policy are NaN."""
     _require(summary, [env, score])
     out = pd.Series(np.nan, index=summary.index, dtype=float)
-    for _, group in summary.groupby(env, sort=False):
+    for key, group in summary.groupby(env, sort=False):
         x = pd.to_numeric(group[score], errors="coerce")
         high = pd.to_numeric(group.get(threshold, pd.Series(dtype=float)), errors="coerce").dropna()
-        low, top = x.min(), (float(high.iloc[0]) if len(high) else x.max())
-        if np.isfinite(low) and np.isfinite(top) and top != low:
+        low = anchors.get(str(key), np.nan)
+        top = float(high.iloc[0]) if len(high) else np.nan
+        if np.isfinite(low) and np.isfinite(top) and top > low:
             out[group.index] = normalize(x.to_numpy(float), low, top)
     return out
+
+
+def aggregate_set(
+    summary: pd.DataFrame, anchors: Mapping[str, float], env: str = "env", exclude: Sequence[str] = ()
+) -> tuple[pd.DataFrame, list[str], list[str]]:
+    """The runs the aggregate pools: one set of environments for every model.
+
+    Environments: those with an anchor and a threshold above it, less `exclude` (the sanity
+    checks). Models: the labels with runs on every one of them; the others are left out, so
+    no model's aggregate mixes other environments than another's. Returns (runs, envs, labels
+    left out)."""
+    frame = summary[~summary[env].astype(str).isin(set(exclude))]
+    scale = normalized_scores(frame, anchors, env=env)
+    envs = list(dict.fromkeys(frame.loc[scale.notna(), env].astype(str)))
+    per_label = frame.groupby("label", sort=False)[env].apply(lambda x: set(x.astype(str)))
+    keep = [str(k) for k, v in per_label.items() if envs and set(envs) <= v]
+    dropped = [str(k) for k in per_label.index if str(k) not in keep]
+    frame = frame[frame[env].astype(str).isin(envs) & frame["label"].astype(str).isin(keep)]
+    return frame, envs, dropped
 
 
 AGGREGATE_COLUMNS = ("label", "n_envs", "n", "iqm", "iqm_lo", "iqm_hi")
 
 
-def _by_label(summary: pd.DataFrame, env: str) -> dict[str, dict[str, np.ndarray]]:
+def _by_label(summary: pd.DataFrame, anchors: Mapping[str, float], env: str) -> dict[str, dict[str, np.ndarray]]:
     """label -> env -> normalized scores (NaN dropped, empty envs left out)."""
-    frame = summary.assign(_norm=normalized_scores(summary, env=env))
+    frame = summary.assign(_norm=normalized_scores(summary, anchors, env=env))
     return {
         str(label): {str(k): _finite(g["_norm"]) for k, g in group.groupby(env, sort=True) if _finite(g["_norm"]).size}
         for label, group in frame.groupby("label", sort=False)
@@ -343,25 +368,40 @@ def _by_label(summary: pd.DataFrame, env: str) -> dict[str, dict[str, np.ndarray
 
 
 def aggregate_table(
-    summary: pd.DataFrame, env: str = "env", reps: int = 2000, alpha: float = 0.05, seed: int = 0
+    summary: pd.DataFrame,
+    anchors: Mapping[str, float],
+    env: str = "env",
+    reps: int = 2000,
+    alpha: float = 0.05,
+    seed: int = 0,
+    exclude: Sequence[str] = (),
 ) -> pd.DataFrame:
-    """Per label across environments: envs, runs, and the IQM of normalized scores with a
-    stratified bootstrap CI (each env's runs resampled within the env; sec. 4.1 and 4.3)."""
+    """Per label across environments (`aggregate_set`): envs, runs, and the IQM of normalized
+    scores with a stratified bootstrap CI (each env's runs resampled within the env; sec. 4.1 and 4.3)."""
+    frame, _, _ = aggregate_set(summary, anchors, env, exclude)
     rows = []
-    for label, tasks in _by_label(summary, env).items():
+    for label, tasks in _by_label(frame, anchors, env).items():
         point, lo, hi = stratified_bootstrap_ci(tasks, iqm, reps, alpha, seed) if tasks else (np.nan,) * 3
         rows.append((label, len(tasks), sum(x.size for x in tasks.values()), point, lo, hi))
     return pd.DataFrame(rows, columns=list(AGGREGATE_COLUMNS))
 
 
 def aggregate_profiles(
-    summary: pd.DataFrame, taus: ArrayLike, env: str = "env", reps: int = 2000, alpha: float = 0.05, seed: int = 0
+    summary: pd.DataFrame,
+    anchors: Mapping[str, float],
+    taus: ArrayLike,
+    env: str = "env",
+    reps: int = 2000,
+    alpha: float = 0.05,
+    seed: int = 0,
+    exclude: Sequence[str] = (),
 ) -> pd.DataFrame:
-    """Per label: the performance profile of normalized scores across environments (each env
-    weighs the same, sec. 4.2) with pointwise bootstrap bands; columns label, tau, fraction, lo, hi."""
+    """Per label (`aggregate_set`): the performance profile of normalized scores across environments
+    (each env weighs the same, sec. 4.2) with pointwise bootstrap bands; columns label, tau, fraction, lo, hi."""
     t = _taus(taus)
+    frame, _, _ = aggregate_set(summary, anchors, env, exclude)
     frames = []
-    for label, tasks in _by_label(summary, env).items():
+    for label, tasks in _by_label(frame, anchors, env).items():
         fraction, lo, hi = performance_profile_ci(tasks, t, reps, alpha, seed)
         frames.append(pd.DataFrame({"label": label, "tau": t, "fraction": fraction, "lo": lo, "hi": hi}))
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(PROFILE_COLUMNS))

@@ -16,7 +16,7 @@ inside a ``table`` environment, as tree_es.paper does for ``tables/results_{slug
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ import pandas as pd
 
 from .. import config
 from ..experiments import Experiment, env_display
+from . import anchors as random_anchors
 from . import budget, growth, primary, stats
 from .aggregate import group_column, groups_in_order, main_runs, read_missing
 from .latex import cell_number, cell_steps, cell_wall, tex_escape, texttt
@@ -416,32 +417,61 @@ def primary_latex(summary: pd.DataFrame, family: primary.Family, seed: int = 0) 
 
 
 def aggregate_latex(
-    summary: pd.DataFrame, missing: pd.DataFrame, reps: int = 2000, alpha: float = 0.05, seed: int = 0
+    summary: pd.DataFrame,
+    missing: pd.DataFrame,
+    anchors: Mapping[str, float],
+    exclude: Sequence[str] = (),
+    reps: int = 2000,
+    alpha: float = 0.05,
+    seed: int = 0,
 ) -> str:
     """Per label across environments: the IQM of normalized test scores with its stratified
-    bootstrap CI (tree_es.study.stats.aggregate_table)."""
-    table = stats.aggregate_table(summary.assign(env=summary["slug"]), reps=reps, alpha=alpha, seed=seed)
+    bootstrap CI (tree_es.study.stats.aggregate_table), one environment set for every model,
+    the environments named in `exclude` (the sanity checks, by display name) left out."""
+    frame = summary.assign(env=summary["slug"])
+    skip = [slug for slug, name in zip(summary["slug"], _names(summary)) if name in set(exclude)]
+    _, envs, dropped = stats.aggregate_set(frame, anchors, exclude=skip)
+    table = stats.aggregate_table(frame, anchors, reps=reps, alpha=alpha, seed=seed, exclude=skip)
     rows = table.set_index("label")
     block = [
         [
             tex_escape(k),
-            str(int(rows.loc[k, "n_envs"])),
             str(int(rows.loc[k, "n"])),
             cell_number(rows.loc[k, "iqm"], 2),
             f"[{cell_number(rows.loc[k, 'iqm_lo'], 2)}, {cell_number(rows.loc[k, 'iqm_hi'], 2)}]",
         ]
         for k in groups_in_order(summary, "label")
+        if k in rows.index
     ]
     level = f"{100 * (1 - alpha):.0f}\\%"
-    lines = _head(
-        "results/summary.csv",
-        "All environments pooled: interquartile mean of the test scores "
-        "normalized on each environment's scale (0: its worst run, 1: its solve threshold, or its best "
-        f"run where it has none), with {level} stratified bootstrap confidence intervals.",
-        "tab:aggregate",
+    names = ", ".join(texttt(env_display_of(summary, slug)) for slug in envs) or "none"
+    caption = (
+        f"Environments pooled ({names}): interquartile mean of the test returns normalized on fixed anchors "
+        f"(0: a uniformly random policy, 1: the solve threshold), with {level} stratified bootstrap intervals."
     )
-    lines += _tabular(["Model", "Environments", "Runs", "IQM", f"{level} CI"], [block], "lrrrr")
-    return "\n".join(lines + _notes([missing_text(missing, tex=True)])) + "\n"
+    lines = _head("results/summary.csv, results/random_policy.csv", caption, "tab:aggregate")
+    if block:
+        lines += _tabular(["Model", "Runs", "IQM", f"{level} CI"], [block], "lrrr")
+    else:
+        lines.append(r"\emph{No environment has a random-policy anchor and a solve threshold above it.}")
+    notes = []
+    if dropped:
+        notes.append(
+            "Left out, for want of runs on every pooled environment: " + ", ".join(tex_escape(d) for d in dropped) + "."
+        )
+    if skip:
+        notes.append("Sanity checks left out: " + ", ".join(texttt(x) for x in dict.fromkeys(exclude)) + ".")
+    return "\n".join(lines + _notes([*notes, missing_text(missing, tex=True)])) + "\n"
+
+
+def _names(summary: pd.DataFrame) -> list[str]:
+    return [env_display(e, k) for e, k in zip(summary["env"], summary["env_kwargs"])]
+
+
+def env_display_of(summary: pd.DataFrame, slug: str) -> str:
+    """The display name of the env with this slug in the summary."""
+    row = summary[summary["slug"] == slug].iloc[0]
+    return env_display(row["env"], row["env_kwargs"])
 
 
 def growth_counts_latex(summary: pd.DataFrame, missing: pd.DataFrame) -> str:
@@ -533,11 +563,14 @@ def write_tables(
     seed: int = 0,
     growth_tables: dict[str, str | Path] | None = None,
     primary_yaml: str | Path | None = None,
+    anchors_csv: str | Path | None = None,
+    sanity_checks: Sequence[str] = (),
 ) -> None:
     """Write every table: `outputs` maps each of TABLES and markdown to its path, `per_env`
     each environment's slug to its results table, `growth_tables` each environment with
     growth variants to its growth comparison, `primary_yaml` the primary family
-    (config/primary.yaml). The comparison's tables read role model rows."""
+    (config/primary.yaml), `anchors_csv` the random policy's returns (results/random_policy.csv)
+    and `sanity_checks` the envs the aggregate leaves out. The comparison's tables read role model rows."""
     everything = pd.read_csv(summary_csv)
     all_missing = read_missing(missing_csv)
     summary, missing = main_runs(everything), main_runs(all_missing)
@@ -547,7 +580,9 @@ def write_tables(
         "stats": stats_latex(summary, missing, reps, alpha, seed),
         "poi": improvement_latex(summary, missing, reps, alpha, seed),
         "primary": primary_latex(summary, primary.load_family(primary_yaml), seed),
-        "aggregate": aggregate_latex(summary, missing, reps, alpha, seed),
+        "aggregate": aggregate_latex(
+            summary, missing, random_anchors.read_anchors(anchors_csv), sanity_checks, reps, alpha, seed
+        ),
         "growth_counts": growth_counts_latex(everything, all_missing),
         "hyperparameters": hyperparameter_latex(experiments, table_source),
         "markdown": results_markdown(numbers, missing),

@@ -1,15 +1,17 @@
 """The figure across environments (thesis ch. 3): normalized scores pooled over the tasks.
 
-Each run's test score is put on its environment's scale (tree_es.study.stats.normalized_scores:
-0 the env's worst run, 1 its solve threshold), then pooled per model label, every
-environment weighing the same: the IQM with its stratified bootstrap CI and the performance
-profile with pointwise bands (Agarwal et al. 2021, sec. 4.1-4.3).
+Each run's test score is put on its environment's fixed scale (tree_es.study.stats.normalized_scores:
+0 a uniformly random policy, tree_es.study.anchors; 1 the solve threshold), then pooled per
+model label over one set of environments for every model, the sanity checks left out
+(stats.aggregate_set), every environment weighing the same: the IQM with its stratified
+bootstrap CI and the performance profile with pointwise bands (Agarwal et al. 2021, sec. 4.1-4.3).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ...experiments import env_display
 from .. import stats, style
 from .common import FigureData, FigureOptions, empty, missing_note, new_figure, note
 
@@ -19,8 +21,13 @@ TAUS = np.linspace(0.0, 1.2, 61)
 
 def across_envs(data: FigureData, slug: str | None, options: FigureOptions):
     """Left: IQM of normalized test scores per label with CI; right: performance profiles."""
-    s = data.summary.assign(env=data.summary["slug"]) if "slug" in data.summary else data.summary
-    table = stats.aggregate_table(s, reps=options.reps, alpha=options.alpha, seed=options.seed)
+    raw = data.summary
+    names = [env_display(e, k) for e, k in zip(raw["env"], raw["env_kwargs"].fillna(""))]
+    skip = sorted({slug for slug, name in zip(raw["slug"], names) if name in set(options.sanity_checks)})
+    s = raw.assign(env=raw["slug"])
+    table = stats.aggregate_table(
+        s, data.anchors, reps=options.reps, alpha=options.alpha, seed=options.seed, exclude=skip
+    )
     fig, axes = new_figure(width=10.0, ncols=2)
     left, right = axes[0]
     if table.empty:
@@ -54,7 +61,9 @@ def across_envs(data: FigureData, slug: str | None, options: FigureOptions):
     left.invert_yaxis()
     left.margins(x=0.25)
     left.set_xlabel(f"IQM of normalized test score ({100 * (1 - options.alpha):.0f}% bootstrap CI)")
-    profiles = stats.aggregate_profiles(s, TAUS, reps=options.reps, alpha=options.alpha, seed=options.seed)
+    profiles = stats.aggregate_profiles(
+        s, data.anchors, TAUS, reps=options.reps, alpha=options.alpha, seed=options.seed, exclude=skip
+    )
     for k in keys:
         p = profiles[profiles["label"] == k]
         right.plot(
@@ -62,10 +71,10 @@ def across_envs(data: FigureData, slug: str | None, options: FigureOptions):
         )
         right.fill_between(p["tau"], p["lo"], p["hi"], color=style.color(k), alpha=0.15, linewidth=0)
     right.axvline(1.0, **style.THRESHOLD_STYLE, label="solve threshold")
-    right.set_xlabel("normalized test score τ (0: the env's worst run, 1: its threshold)")
+    right.set_xlabel("normalized test score τ (0: random policy, 1: solve threshold)")
     right.set_ylabel("fraction of runs with score > τ")
     right.set_ylim(-0.02, 1.02)
-    right.legend(loc="best")
+    right.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.suptitle("all environments: normalized test scores", fontweight="bold")
     note(fig, missing_note(data.missing))
     return fig

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -24,6 +24,7 @@ from ...config import TrainConfig
 from ...experiments import env_display
 from .. import stats, style
 from ..aggregate import MISSING_COLUMNS, group_column, groups_in_order, main_runs, read_missing
+from ..anchors import read_anchors
 from ..budget import STEPS, carry_forward
 
 
@@ -36,6 +37,7 @@ class FigureOptions:
     alpha: float = 0.05  # 1 - confidence level
     seed: int = 0  # bootstrap seed
     dpi: int = 200  # PNG resolution
+    sanity_checks: tuple[str, ...] = ()  # envs (display names) the across-environment figure leaves out
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any] | None) -> FigureOptions:
@@ -45,6 +47,8 @@ class FigureOptions:
         unknown = sorted(set(values) - names)
         if unknown:
             raise ValueError(f"unknown figure option(s) {unknown}; known: {sorted(names)}")
+        if "sanity_checks" in values:
+            values["sanity_checks"] = tuple(values["sanity_checks"] or ())
         return cls(**values)
 
 
@@ -61,8 +65,10 @@ class FigureData:
         summary: pd.DataFrame,
         missing: pd.DataFrame | None = None,
         curves: pd.DataFrame | str | Path | None = None,
+        anchors: Mapping[str, float] | None = None,
     ) -> None:
         self.all_summary = summary
+        self.anchors = dict(anchors or {})  # slug -> the random policy's mean return (tree_es.study.anchors)
         self.summary = main_runs(summary)
         missing = missing if missing is not None else pd.DataFrame(columns=MISSING_COLUMNS)
         self.all_missing = missing
@@ -71,10 +77,15 @@ class FigureData:
 
     @classmethod
     def read(
-        cls, summary_csv: str | Path, missing_csv: str | Path | None = None, curves_csv: str | Path | None = None
+        cls,
+        summary_csv: str | Path,
+        missing_csv: str | Path | None = None,
+        curves_csv: str | Path | None = None,
+        anchors_csv: str | Path | None = None,
     ) -> FigureData:
         """The files as the pipeline writes them."""
-        return cls(pd.read_csv(summary_csv), read_missing(missing_csv) if missing_csv else None, curves_csv)
+        missing = read_missing(missing_csv) if missing_csv else None
+        return cls(pd.read_csv(summary_csv), missing, curves_csv, read_anchors(anchors_csv))
 
     @cached_property
     def all_curves(self) -> pd.DataFrame:

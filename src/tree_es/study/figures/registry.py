@@ -47,6 +47,7 @@ class FigureKind:
     per_env: bool = True
     needs: Needs = "runs"
     curves: bool = False  # reads results/curves.csv
+    anchors: bool = False  # reads results/random_policy.csv (tree_es.study.anchors)
 
     def applies(self, env: EnvRuns) -> bool:
         """Whether an environment with these runs gets this figure."""
@@ -206,6 +207,7 @@ FIGURES: dict[str, FigureKind] = {
             "across",
             across_envs,
             per_env=False,
+            anchors=True,
             caption=r"All environments pooled: each run's test score normalized on its environment's scale (0 "
             r"the worst run there, 1 the solve threshold, or the best run where there is none); left, the "
             r"interquartile mean per model with its \ConfidencePct{} stratified bootstrap interval, each "
@@ -250,10 +252,11 @@ def make_figure(
     outputs: Sequence[str | Path],
     slug: str | None = None,
     options: Mapping[str, Any] | None = None,
+    anchors_csv: str | Path | None = None,
 ) -> None:
     """Draw one figure kind (for one env `slug`, or over all) from results/ files and save it."""
     opts = FigureOptions.from_mapping(dict(options or {}))
-    write(kind, FigureData.read(summary_csv, missing_csv, curves_csv), slug, opts, outputs)
+    write(kind, FigureData.read(summary_csv, missing_csv, curves_csv, anchors_csv), slug, opts, outputs)
 
 
 def write(kind: str, data: FigureData, slug: str | None, options: FigureOptions, outputs: Sequence[str | Path]) -> None:
