@@ -119,7 +119,7 @@ def test_tables_leave_growth_rows_to_the_growth_comparison(results, tmp_path):
         reps=50,
         growth_tables={"CartPole-v1": tmp_path / "growth_CartPole-v1.tex"},
     )
-    for name in ("results", "stats", "significance", "aggregate", "poi"):
+    for name in ("results", "stats", "primary", "aggregate", "poi"):
         assert "tl_thesis" not in names[name].read_text() and r"tl\_thesis" not in names[name].read_text(), name
     assert "tree/linear & 2 & 0/2 & 410.0" in (tmp_path / "results_CartPole-v1.tex").read_text()
     text = (tmp_path / "growth_CartPole-v1.tex").read_text()
@@ -129,6 +129,37 @@ def test_tables_leave_growth_rows_to_the_growth_comparison(results, tmp_path):
     ) in text
     assert r"tl (main) & random from depth 1" in text
     assert r"CartPole-v1 & tree/linear & 0 of 2 & 0 \\" in names["growth_counts"].read_text()
+
+
+def test_growth_comparison_terms_are_said_as_they_are(results):
+    root, summary, _ = results
+    frame = summary.copy()
+    assert growth.equal_terms(growth.comparison_runs(frame, "CartPole-v1")) == (True, True)
+    assert growth.same_runs(growth.comparison_runs(frame, "CartPole-v1")) == {}
+    # a main row of more seeds is cut to the variants' seeds
+    extra = frame[frame["experiment"] == "tl"].assign(seed=lambda x: x["seed"] + 10)
+    more = pd.concat([frame, extra], ignore_index=True)
+    cut = growth.comparison_runs(more, "CartPole-v1")
+    assert sorted(cut[cut["experiment"] == "tl"]["seed"]) == sorted(frame[frame["experiment"] == "tl"]["seed"])
+    # a variant with the main row's settings repeats its runs: named, and the table says so
+    same = frame.copy()
+    for col in ("test_mean", "env_steps", "generations"):
+        main = same[same["experiment"] == "tl"].set_index("seed")[col]
+        rows = same["experiment"] == "tl_thesis"
+        same.loc[rows, col] = same.loc[rows, "seed"].map(main).to_numpy()
+    assert growth.same_runs(growth.comparison_runs(same, "CartPole-v1")) == {"tl_thesis": "tl"}
+    bigger = same.copy()
+    bigger.loc[bigger["experiment"] == "tl_thesis", "max_env_steps"] = 10**9
+    assert growth.equal_terms(growth.comparison_runs(bigger, "CartPole-v1")) == (False, True)
+    tex = tables.growth_latex(bigger, pd.DataFrame(columns=["slug", "experiment", "seed"]), "CartPole-v1", reps=20)
+    assert "growth comparison on the same seeds, at different budgets." in tex and "equal budgets" not in tex
+    assert r"tl\_thesis (the runs of tl)" in tex
+    m = numbers.compute_numbers(same, hardware={}, software={}, reps=20)
+    assert m["GrowthTermsCartPoleVOne"].startswith("at the same budget and on the same seeds (")
+    assert m["GrowthRepeatsCartPoleVOne"] == (
+        r" Its settings are the main row's, so \texttt{tl\_thesis} repeats \texttt{tl}, seed by seed: "
+        "the two lines are one result."
+    )
 
 
 def test_figures_read_the_comparison_and_growth_variants_get_their_own(results):

@@ -550,7 +550,7 @@ def test_thesis_builds_for_the_thesis_environments(tmp_path):
     sections.write_sections(summary, generated / "results_sections.tex", [], [table], base, facts=facts)
     assert "ComparisonBipedalWalkerVThreeHardcore" in numbers
     text = (generated / "results_sections.tex").read_text()
-    assert r"(pooled over 2 experiments that vary \texttt{init\_depth})" in text
+    assert "(pooled over 2 experiments that vary the initial depth)" in text
     build.build_pdf(base / "thesis.tex", base / "thesis.pdf", tmp_path / "latexmk.log")
     log = (base / "build" / "thesis.log").read_text()
     assert "Undefined control sequence" not in log
@@ -592,9 +592,9 @@ def hand_curves() -> pd.DataFrame:
 
 RISING_SENTENCE = (
     r"At the end of the budget, the validation curve of \textsf{tree/linear} was still rising (IQM +200.0 "
-    r"over the last fifth of the environment steps, after +200.0 over the fifth before), and that of "
-    r"\textsf{linear} had flattened (IQM 0.0 over the last fifth of the environment steps); a larger "
-    r"budget might still raise the scores of \textsf{tree/linear}."
+    r"in return over the last fifth of the 120\,001 environment steps, after +200.0 over the fifth before), "
+    r"and that of \textsf{linear} had flattened (IQM 0.0 in return over the last fifth of the 120\,001 "
+    r"environment steps); a larger budget might still raise the scores of \textsf{tree/linear}."
 )
 
 
@@ -618,18 +618,33 @@ def test_the_chapter_says_which_curves_were_still_rising(summary_csv, tmp_path):
     assert r"A run took a median of \MedianEnvStepsPendulumVOne{} environment steps, training and validation" in text
 
 
-def test_curves_at_end_words_follow_the_verdicts():
+def test_curves_at_end_words_follow_the_data():
     assert prose.curves_at_end([]) == ""
-    both = prose.curves_at_end([("tree/linear", "+12.5", "+20.0", True), ("mlp", "+3.0", "+4.0", True)])
+    both = prose.curves_at_end([("tree/linear", "+12.5", "+20.0", "rising"), ("mlp", "+3.0", "+4.0", "rising")])
     assert both == (
         r"At the end of the budget, the validation curves of \textsf{tree/linear} and \textsf{mlp} were still "
-        r"rising (IQM +12.5 and +3.0 over the last fifth of the environment steps, after +20.0 and +4.0 over "
-        r"the fifth before); a larger budget might still raise their scores."
+        r"rising (IQM +12.5 and +3.0 in return over the last fifth of the environment steps, after +20.0 and "
+        r"+4.0 over the fifth before); a larger budget might still raise their scores."
     )
-    flat = prose.curves_at_end([("mlp", "0.0", "+1.0", False)])
+    flat = prose.curves_at_end([("mlp", "0.0", "+1.0", "flat")], "2.00 million")
     assert flat == (
-        r"At the end of the budget, the validation curve of \textsf{mlp} had flattened (IQM 0.0 over the last "
-        r"fifth of the environment steps)."
+        r"At the end of the budget, the validation curve of \textsf{mlp} had flattened (IQM 0.0 in return over "
+        r"the last fifth of the 2.00 million environment steps)."
+    )
+
+
+def test_a_curve_that_stopped_on_solving_is_never_still_rising(summary_csv, tmp_path):
+    # Acrobot's case: every run stopped on solving long before its budget ran out
+    frame = pd.read_csv(summary_csv).assign(stop_reason="max_env_steps")
+    frame.loc[frame["experiment"] == "pd_tree", "stop_reason"] = "solved"
+    curves_csv = tmp_path / "curves.csv"
+    hand_curves().to_csv(curves_csv, index=False)
+    m = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50, curves=pd.read_csv(curves_csv))
+    assert m["CurveStatePendulumVOneTreeLinear"] == "stopped on solving"
+    assert "still rising" not in m["CurvesAtEndPendulumVOne"]
+    assert m["CurvesAtEndPendulumVOne"].endswith(
+        r"Every run of \textsf{tree/linear} stopped as soon as it solved the task, so its curve ends there and "
+        "says nothing about the rest of the budget."
     )
 
 
@@ -651,6 +666,28 @@ def test_every_macro_thesis_tex_uses_is_written(numbers):
     defined = set(re.findall(r"\\(?:newcommand|newsavebox|let)\{?\\([A-Za-z]+)", text))
     env_specific = {m for m in used if re.search(r"V(One|Two|Three|Four|Five)", m)}  # behind \ifdefined
     assert used - defined - env_specific - set(numbers) == set()
+
+
+def test_config_choices_are_said_in_words_with_no_empty_list():
+    frame = data.load_summary(hand_summary().assign(obs_scaling="running", stagnation="validation"))
+    assert macros.config_macros(frame)["ObsScaling"] == (
+        "Observations reach the models standardized by the running mean and standard deviation of the "
+        "training observations, folded into the saved weights."
+    )
+    frame.loc[frame["env"] == "Pendulum-v1", ["obs_scaling", "stagnation"]] = ["none", "train"]
+    m = macros.config_macros(frame)
+    assert m["ObsScaling"] == (
+        r"Observations reach the models standardized by the running mean and standard deviation of the "
+        r"training observations, folded into the saved weights on \texttt{CartPole-v1}; as the environment "
+        r"returns them, unscaled on \texttt{Pendulum-v1}."
+    )
+    assert m["StagnationSignal"] == (
+        r"the validation score on the fixed validation episodes (on \texttt{CartPole-v1}), or the best training "
+        r"score (on \texttt{Pendulum-v1})"
+    )
+    for text in m.values():
+        assert " , " not in text and "in ," not in text and "()" not in text
+        assert "stagnation =" not in text and "obs\\_scaling" not in text
 
 
 def test_popsize_zero_is_named_apart_from_the_numbers():

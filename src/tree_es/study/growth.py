@@ -33,6 +33,7 @@ NUMBER_COLUMNS = [
     "iqm_lo",
     "iqm_hi",
     "steps",
+    "same_as",
 ]
 
 
@@ -89,11 +90,51 @@ def growth_rule(row: pd.Series | dict) -> str:
     )
 
 
+def _roles(frame: pd.DataFrame) -> pd.Series:
+    return frame["role"].fillna("model") if "role" in frame.columns else pd.Series("model", index=frame.index)
+
+
+def comparison_runs(summary: pd.DataFrame, slug: str) -> pd.DataFrame:
+    """One env's growth comparison on common seeds: the growth variants, and the main tree rows
+    of their labels on the seeds every variant ran (a main row with more seeds is cut to those)."""
+    frame = growth_runs(summary, slug)
+    roles = _roles(frame)
+    variants = frame[roles != "model"]
+    if variants.empty:
+        return frame
+    common = set.intersection(*(set(g["seed"]) for _, g in variants.groupby("experiment")))
+    return frame[(roles != "model") | frame["seed"].isin(common)]
+
+
+def same_runs(frame: pd.DataFrame) -> dict[str, str]:
+    """Growth variant -> the main row whose runs it repeats: same label, and on every seed both
+    ran the same test score, env steps and generations (a variant whose settings are the main
+    row's, trained again)."""
+    roles = _roles(frame)
+    cols = [c for c in ("test_mean", "env_steps", "generations") if c in frame.columns]
+    out = {}
+    for variant, v in frame[roles != "model"].groupby("experiment", sort=False):
+        for main, m in frame[(roles == "model") & (frame["label"] == v["label"].iloc[0])].groupby("experiment"):
+            pairs = v[["seed", *cols]].merge(m[["seed", *cols]], on="seed", suffixes=("_v", "_m"))
+            if len(pairs) == len(v) and all((pairs[f"{c}_v"] == pairs[f"{c}_m"]).all() for c in cols):
+                out[str(variant)] = str(main)
+    return out
+
+
+def equal_terms(frame: pd.DataFrame) -> tuple[bool, bool]:
+    """(every experiment had the same training budget, every experiment ran the same seeds)."""
+    budgets = _num(frame, "max_env_steps").dropna().unique()
+    seeds = {frozenset(g["seed"]) for _, g in frame.groupby("experiment")}
+    return len(budgets) <= 1, len(seeds) <= 1
+
+
 def growth_numbers(
     summary: pd.DataFrame, slug: str, reps: int = 2000, alpha: float = 0.05, seed: int = 0
 ) -> pd.DataFrame:
-    """One env's growth comparison, one line per experiment (main tree rows first, as in the table)."""
-    frame = growth_runs(summary, slug)
+    """One env's growth comparison (`comparison_runs`), one line per experiment (main tree rows
+    first, as in the table); `same_as` names the main row a variant's runs repeat (`same_runs`)."""
+    frame = comparison_runs(summary, slug)
+    repeats = same_runs(frame)
     roles = frame["role"].fillna("model") if "role" in frame.columns else pd.Series("model", index=frame.index)
     order = sorted(dict.fromkeys(frame["experiment"]), key=lambda e: roles[frame["experiment"] == e].iloc[0] != "model")
     rows = []
@@ -120,6 +161,7 @@ def growth_numbers(
                 "iqm_lo": lo,
                 "iqm_hi": hi,
                 "steps": float(steps.median()),
+                "same_as": repeats.get(str(experiment), ""),
             }
         )
     return pd.DataFrame(rows, columns=NUMBER_COLUMNS)

@@ -509,6 +509,8 @@ def growth_latex(
     block = []
     for r in numbers.itertuples():
         name = tex_escape(r.experiment) + (" (main)" if r.role == "model" else "")
+        if r.same_as:
+            name += f" (the runs of {tex_escape(r.same_as)})"
         block.append(
             [
                 name,
@@ -520,8 +522,15 @@ def growth_latex(
                 cell_steps(r.steps),
             ]
         )
+    same_budget, same_seeds = growth.equal_terms(growth.comparison_runs(summary, slug))
+    terms = {
+        (True, True): "at equal budgets, on the same seeds",
+        (True, False): "at equal budgets, on different seeds",
+        (False, True): "on the same seeds, at different budgets",
+        (False, False): "at different budgets and on different seeds",
+    }[(same_budget, same_seeds)]
+    lines = _head("results/summary.csv", f"{texttt(env)}: growth comparison {terms}.", f"tab:growth-{slug}")
     level = f"{100 * (1 - alpha):.0f}\\%"
-    lines = _head("results/summary.csv", f"{texttt(env)}: growth comparison at equal budgets.", f"tab:growth-{slug}")
     lines += _tabular(
         ["Experiment", "Growth rule", "Runs", "Growths per run", "Nodes", f"Test IQM [{level} CI]", "Env steps"],
         [block],
@@ -535,7 +544,8 @@ def growth_latex(
     note = (
         "Growths per run: mean (min--max). Nodes: median final size. Test IQM: interquartile mean over "
         "seeds of each run's test mean, with its stratified bootstrap interval. Env steps: median over runs "
-        "of training plus validation steps. (main): the row of the study's comparison."
+        "of training plus validation steps. (main): the row of the study's comparison, on the seeds the "
+        "variants ran. (the runs of ...): a variant whose runs repeat a main row's, seed by seed."
     )
     return "\n".join(lines + _notes([note, missing_text(gone, tex=True)])) + "\n"
 

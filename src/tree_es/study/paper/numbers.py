@@ -23,7 +23,7 @@ import pandas as pd
 
 from ...experiments import env_display
 from .. import budget, flatness, growth, primary, stats
-from ..aggregate import GROWTH_ROLE, TREE_PREFIX, best_run, growth_runs, main_runs, shown_run
+from ..aggregate import GROWTH_ROLE, TREE_PREFIX, best_run, main_runs, shown_run
 from ..latex import (
     MISSING,
     fmt_duration,
@@ -380,8 +380,11 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
     variants = everything[roles == GROWTH_ROLE] if roles is not None else everything.iloc[0:0]
     for slug in dict.fromkeys(variants["slug"]):
         e = everything[everything["slug"] == slug]["env_id"].iloc[0]
-        frame = growth_runs(everything, slug)
+        frame = growth.comparison_runs(everything, slug)
         grown = pd.to_numeric(frame["growths"], errors="coerce").fillna(0) > 0
+        same_budget, same_seeds = growth.equal_terms(frame)
+        m[f"GrowthTerms{e}"] = prose.growth_terms(same_budget, same_seeds, fmt_seeds(frame["seed"]))
+        m[f"GrowthRepeats{e}"] = prose.growth_repeats(growth.same_runs(frame))
         n = variants[variants["slug"] == slug]["experiment"].nunique()
         m.update(
             {
@@ -391,6 +394,10 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
             }
         )
     return m
+
+
+CURVE_STATES = {"rising": "still rising", "flat": "flattened", "solved": "stopped on solving"}
+"""``\\CurveState`` + env + label, per state of prose.curves_at_end."""
 
 
 def curve_macros(frame: pd.DataFrame, curves: pd.DataFrame | None) -> Macros:
@@ -415,13 +422,17 @@ def curve_macros(frame: pd.DataFrame, curves: pd.DataFrame | None) -> Macros:
             el = e + label_macro(label)
             gain = float(row["gain"].iloc[0]) if len(row) else math.nan
             before = float(row["gain_before"].iloc[0]) if len(row) else math.nan
-            state = MISSING if isnan(gain) else ("still rising" if bool(row["rising"].iloc[0]) else "flattened")
+            runs_of = group[group["label"] == label]
+            solved = "stop_reason" in runs_of.columns and bool((runs_of["stop_reason"] == "solved").all())
+            kind = "solved" if solved else ("rising" if len(row) and bool(row["rising"].iloc[0]) else "flat")
+            state = MISSING if isnan(gain) else CURVE_STATES[kind]
             m[f"CurveGainLastFifth{el}"] = fmt_signed(gain)
             m[f"CurveGainFifthBefore{el}"] = fmt_signed(before)
             m[f"CurveState{el}"] = state
             if not isnan(gain):
-                said.append((label, fmt_signed(gain), fmt_signed(before), state == "still rising"))
-        m[f"CurvesAtEnd{e}"] = prose.curves_at_end(said)
+                said.append((label, fmt_signed(gain), fmt_signed(before), kind))
+        longest = _numeric(column(group, budget.STEPS)).max()  # late_gains' steps: the longest run's
+        m[f"CurvesAtEnd{e}"] = prose.curves_at_end(said, fmt_steps(longest) if not isnan(longest) else None)
     return m
 
 

@@ -129,31 +129,41 @@ def stop_rule(frame: pd.DataFrame) -> str:
 
 
 def choice_phrase(frame: pd.DataFrame, name: str, phrases: Mapping[str, str], default: str) -> str:
-    """The phrase of a config choice in force; per value, naming the column, when runs differ."""
-    values = list(dict.fromkeys(frame[name].dropna().astype(str))) if name in frame.columns else []
-    values = values or [default]
-    if len(values) == 1:
-        return phrases.get(values[0], tex_escape(values[0]))
-    return "; ".join(f"{phrases.get(v, tex_escape(v))} ({texttt(name)} = {texttt(v)})" for v in values)
+    """The phrase of a config choice in force; when runs differ, each phrase with the
+    environments whose runs use it (in words, never the config's key)."""
+    values = frame[name].fillna(default).astype(str) if name in frame.columns and len(frame) else None
+    if values is None or values.nunique() <= 1:
+        value = values.iloc[0] if values is not None else default
+        return phrases.get(value, tex_escape(value))
+    where = frame["env_key"] if "env_key" in frame.columns else frame["env"]
+    parts = []
+    for value in dict.fromkeys(values):
+        envs = join([texttt(x) for x in dict.fromkeys(where[values == value])])
+        parts.append(f"{phrases.get(value, tex_escape(value))} (on {envs})")
+    return ", or ".join(parts)
+
+
+OBS_PHRASES = {
+    "none": "as the environment returns them, unscaled",
+    "bounds": r"scaled by the finite bounds of the observation space to \([-1, 1]\) (unbounded dimensions unchanged)",
+    "running": "standardized by the running mean and standard deviation of the training observations, "
+    "folded into the saved weights",
+}
+"""How observations reach the models, per value of the config's obs_scaling."""
 
 
 def obs_scaling_sentence(frame: pd.DataFrame) -> str:
-    """How observations reach the models (config obs_scaling), as a sentence."""
-    raw = "Observations reach the models as the environment returns them, unscaled."
-    scaled = (
-        r"Observations are scaled by the finite bounds of the observation space to "
-        r"\([-1, 1]\) before they reach a model; unbounded dimensions pass unchanged."
-    )
-    values = set(frame["obs_scaling"].dropna().astype(str)) if "obs_scaling" in frame.columns else {"none"}
-    if values <= {"none"}:
-        return raw
-    if values == {"bounds"}:
-        return scaled
-    names = join([texttt(x) for x in sorted(frame.loc[frame["obs_scaling"] == "bounds", "experiment"].unique())])
-    return (
-        rf"Observations reach the models unscaled, except in {names}, where they are scaled by "
-        r"the finite bounds of the observation space to \([-1, 1]\)."
-    )
+    """How observations reach the models, as a sentence: one phrase when every run agrees,
+    else each phrase with the environments whose runs use it (never an empty list)."""
+    column_ = frame["obs_scaling"].fillna("none").astype(str) if "obs_scaling" in frame.columns else None
+    if column_ is None or column_.nunique() <= 1:
+        value = column_.iloc[0] if column_ is not None and len(column_) else "none"
+        return f"Observations reach the models {OBS_PHRASES.get(value, tex_escape(value))}."
+    parts = []
+    for value in dict.fromkeys(column_):
+        envs = frame.loc[column_ == value, "env_key"] if "env_key" in frame.columns else frame.loc[column_ == value, "env"]
+        parts.append(f"{OBS_PHRASES.get(value, tex_escape(value))} on {join([texttt(x) for x in dict.fromkeys(envs)])}")
+    return "Observations reach the models " + "; ".join(parts) + "."
 
 
 def config_phrase(frame: pd.DataFrame, name: str, kind: str) -> str:
@@ -376,15 +386,35 @@ def single_leaf_reading(counts: Mapping[str, tuple[int, int, int]]) -> str:
     )
 
 
+SETTING_NAMES = {
+    "init_depth": "initial depth",
+    "growth": "growth mode",
+    "stagnation": "stagnation signal",
+    "patience": "patience",
+    "growth_restart": "restart after a growth",
+    "max_nodes": "node limit",
+    "popsize": "population size",
+    "sigma0": "initial step size",
+    "max_env_steps": "budget",
+    "obs_scaling": "observation scaling",
+}
+"""Settings named in words where the prose names them (others by their field's name, spaced)."""
+
+
+def setting_name(key: str) -> str:
+    """A config field as the prose names it: words, not the key."""
+    return SETTING_NAMES.get(key, key.replace("_", " "))
+
+
 def pooled(group: pd.DataFrame) -> str:
-    """`` (pooled over 4 experiments that vary init_depth and growth)`` when a label has several."""
+    """`` (pooled over 4 experiments that vary the initial depth and the growth mode)`` when a label has several."""
     n = group["experiment"].nunique()
     if n < 2:
         return ""
     keys = [f.name for f in dataclasses.fields(TrainConfig) if f.name in group.columns and f.name != "seed"]
     first = group.groupby("experiment")[keys].first()
     varying = [k for k in keys if first[k].astype(str).nunique() > 1]
-    what = " that vary " + join([texttt(k) for k in varying]) if varying else ""
+    what = " that vary " + join([f"the {setting_name(k)}" for k in varying]) if varying else ""
     return f" (pooled over {n} experiments{what})"
 
 
@@ -487,49 +517,77 @@ def growth_sentence(e: str) -> str:
 
 
 def growth_comparison_sentence(e: str, slug: str, figure: bool) -> str:
-    """The opening of an env's growth comparison: what is compared, and where."""
+    """The opening of an env's growth comparison: what is compared, on which terms, and where."""
     text = (
         rf"The growth comparison puts \GrowthVariants{e} of the table beside the "
-        rf"main tree rows of their models, at the same budget (Table~\ref{{tab:growth-{slug}}}). "
-        rf"Among them, \GrowthComparisonGrew{e}."
+        rf"main tree rows of their models, \GrowthTerms{e} (Table~\ref{{tab:growth-{slug}}}). "
+        rf"Among them, \GrowthComparisonGrew{e}.\GrowthRepeats{e}"
     )
     if not figure:
         text += " No run of the comparison grew, so its growth figure is left out."
     return text
 
 
-def curves_at_end(curves: Sequence[tuple[str, str, str, bool]]) -> str:
+def growth_terms(same_budget: bool, same_seeds: bool, seeds: str) -> str:
+    """On which terms a growth comparison compares: budgets and seeds, said as they are."""
+    budget_ = "at the same budget" if same_budget else "at different budgets"
+    seeds_ = f"on the same seeds ({seeds})" if same_seeds else "on different seeds"
+    return f"{budget_} and {seeds_}"
+
+
+def growth_repeats(repeats: Mapping[str, str]) -> str:
+    """A sentence naming the variants whose runs repeat a main row's (empty when none does)."""
+    if not repeats:
+        return ""
+    pairs = join([f"{texttt(v)} repeats {texttt(m)}" for v, m in repeats.items()])
+    return f" Its settings are the main row's, so {pairs}, seed by seed: the two lines are one result."
+
+
+def curves_at_end(curves: Sequence[tuple[str, str, str, str]], budget: str | None = None) -> str:
     """Whether each model's validation curve was still rising when the budget ran out, as one
     sentence; empty when there are no curves.
 
     `curves` holds (label, gain over the last fifth of the steps, gain over the fifth
-    before, still rising) per model, the gains formatted already, from
-    tree_es.study.flatness.late_gains.
+    before, state) per model, the gains formatted already, from
+    tree_es.study.flatness.late_gains; the state is ``rising``, ``flat`` or ``solved`` (every
+    run stopped on solving, so its curve ended when it solved, not when the budget ran out).
+    `budget` is the steps the gains span (the budget's last fifth), formatted.
     """
     if not curves:
         return ""
+    span = f"the last fifth of the {budget} environment steps" if budget else "the last fifth of the environment steps"
 
-    def part(rows: Sequence[tuple[str, str, str, bool]], first: bool) -> str:
+    def part(rows: Sequence[tuple[str, str, str, str]], first: bool) -> str:
         one = len(rows) == 1
         noun = ("the validation curve of " if one else "the validation curves of ") if first else ""
         noun = noun or ("that of " if one else "those of ")
         names = join([textsf(label) for label, *_ in rows])
         gains = join([gain for _, gain, _, _ in rows])
-        if rows[0][3]:
+        if rows[0][3] == "rising":
             before = join([b for _, _, b, _ in rows])
             verb = "was" if one else "were"
             return (
-                f"{noun}{names} {verb} still rising (IQM {gains} over the last fifth of the environment "
-                f"steps, after {before} over the fifth before)"
+                f"{noun}{names} {verb} still rising (IQM {gains} in return over {span}, after {before} "
+                "over the fifth before)"
             )
-        return f"{noun}{names} had flattened (IQM {gains} over the last fifth of the environment steps)"
+        return f"{noun}{names} had flattened (IQM {gains} in return over {span})"
 
-    rising = [c for c in curves if c[3]]
-    flat = [c for c in curves if not c[3]]
+    solved = [c for c in curves if c[3] == "solved"]
+    rising = [c for c in curves if c[3] == "rising"]
+    flat = [c for c in curves if c[3] == "flat"]
     groups = [rows for rows in (rising, flat) if rows]
-    text = "At the end of the budget, " + ", and ".join(part(rows, i == 0) for i, rows in enumerate(groups))
-    if rising:
-        whose = ("its" if len(rising) == 1 else "their") if not flat else "the"
-        of = f" of {join([textsf(c[0]) for c in rising])}" if flat else ""
-        text += f"; a larger budget might still raise {whose} scores{of}"
-    return text + "."
+    sentences = []
+    if groups:
+        text = "At the end of the budget, " + ", and ".join(part(rows, i == 0) for i, rows in enumerate(groups))
+        if rising:
+            whose = ("its" if len(rising) == 1 else "their") if not flat else "the"
+            of = f" of {join([textsf(c[0]) for c in rising])}" if flat else ""
+            text += f"; a larger budget might still raise {whose} scores{of}"
+        sentences.append(text + ".")
+    if solved:
+        every = "every run of " + join([textsf(c[0]) for c in solved])
+        sentences.append(
+            f"{every[0].upper()}{every[1:]} stopped as soon as it solved the task, so its curve ends there and "
+            "says nothing about the rest of the budget."
+        )
+    return " ".join(sentences)
