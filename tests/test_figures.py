@@ -451,17 +451,49 @@ def test_the_tree_figure_names_a_single_leaf_as_such():
     assert [node_count(n) for n in (1, 3, 15)] == ["1 node: a single leaf, no split", "3 nodes", "15 nodes"]
 
 
-def test_a_long_legend_goes_under_the_panels_and_a_short_one_stays_inside():
+def test_the_legend_goes_under_the_panels_clear_of_the_data():
     import matplotlib.pyplot as plt
 
-    from tree_es.study.figures.common import LEGEND_INSIDE, legend
+    from tree_es.study.figures.common import legend
 
-    for n, inside in ((LEGEND_INSIDE, True), (LEGEND_INSIDE + 1, False)):
+    for n in (1, 7):
         fig, ax = plt.subplots()
         for i in range(n):
             ax.plot([0, 1], [i, i], label=f"variant {i}")
         legend(fig, ax)
-        assert (ax.get_legend() is not None) == inside and bool(fig.legends) != inside
-        shown = (ax.get_legend() or fig.legends[0]).get_texts()
-        assert [t.get_text() for t in shown] == [f"variant {i}" for i in range(n)]
+        assert ax.get_legend() is None and len(fig.legends) == 1
+        assert [t.get_text() for t in fig.legends[0].get_texts()] == [f"variant {i}" for i in range(n)]
         plt.close(fig)
+
+
+def test_a_threshold_far_from_the_data_is_named_and_the_axis_fits_the_data():
+    import matplotlib.pyplot as plt
+
+    from tree_es.study.figures.common import threshold
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [-100.0, -10.0])  # hardcore walker runs against a threshold of 300
+    threshold(ax, 300.0)
+    fig.canvas.draw()
+    assert ax.get_ylim()[1] < 100
+    assert [t.get_text() for t in ax.texts] == ["solve threshold 300 (above the axis)"]
+    near, ax2 = plt.subplots()
+    ax2.plot([0, 1], [100.0, 280.0])
+    threshold(ax2, 300.0)
+    assert [ln.get_label() for ln in ax2.get_lines()][-1] == "solve threshold" and not ax2.texts
+    plt.close(fig)
+    plt.close(near)
+
+
+def test_boxes_need_five_runs_and_zero_width_intervals_still_show(results):
+    from tree_es.study.figures.scores import MIN_BOX, POI_MIN_WIDTH
+
+    data = FigureData.read(results / "summary.csv", results / "missing.csv")
+    with style.use():
+        fig = figures.draw("scores", data, "CartPole-v1", FigureOptions())
+    assert MIN_BOX == 5 and not fig.axes[0].patches  # 2 runs per label: points, no box
+    with style.use():
+        fig = figures.draw("poi", data, "CartPole-v1", FigureOptions(reps=30))
+    bars = [c for c in fig.axes[0].collections if c.get_segments()]
+    widths = [abs(seg[1][0] - seg[0][0]) for c in bars for seg in c.get_segments() if seg[0][1] == seg[1][1]]
+    assert widths and min(widths) >= POI_MIN_WIDTH - 1e-9

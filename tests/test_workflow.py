@@ -243,7 +243,7 @@ def test_test_config_end_to_end(tmp_path):
             for ext in ("pdf", "png"):
                 assert (work / f"paper/figures/{kind}_{slug}.{ext}").stat().st_size > 1000, (kind, slug)
         assert (work / f"paper/tables/results_{slug}.tex").stat().st_size > 200
-    for name in ("solved.pdf", "solved.png"):
+    for name in ("across.pdf", "across.png"):
         assert (work / "paper/figures" / name).stat().st_size > 1000
     for name in ("results.tex", "stats.tex", "poi.tex", "hyperparameters.tex"):
         assert r"\toprule" in (work / "paper/tables" / name).read_text()

@@ -173,15 +173,6 @@ def threshold_of(summary: pd.DataFrame) -> float:
     return float(values.iloc[0]) if len(values) else math.nan
 
 
-def solved_counts(summary: pd.DataFrame) -> pd.DataFrame:
-    """Per slug and label: runs, runs solved and the fraction solved."""
-    frame = summary.assign(solved=summary["solved"].astype(bool))
-    out = frame.groupby(["slug", "label"], sort=False).agg(runs=("solved", "size"), solved=("solved", "sum"))
-    out = out.reset_index()
-    out["fraction"] = out["solved"] / out["runs"]
-    return out
-
-
 def swept_columns(summary: pd.DataFrame) -> list[str]:
     """Config columns whose value differs between the experiments of one environment."""
     out = []
@@ -221,17 +212,12 @@ def new_figure(width: float = 6.0, height: float = 3.6, ncols: int = 1, **kw: An
     return plt.subplots(1, ncols, figsize=(width, height), squeeze=False, **kw)
 
 
-LEGEND_INSIDE = 6
-"""A legend of more entries goes under the panels, where it covers no curve."""
-
-
 def legend(fig, ax) -> None:
-    """`ax`'s legend: inside it (matplotlib's best spot) when short, else under the panels."""
+    """`ax`'s legend under the panels, outside every axes: it never covers a curve, a band or
+    the threshold line."""
     handles, labels = ax.get_legend_handles_labels()
-    if len(labels) <= LEGEND_INSIDE:
-        ax.legend(loc="best")
-    else:
-        fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize="small")
+    if labels:
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
 
 
 def note(fig, text: str | None) -> None:
@@ -274,10 +260,35 @@ def wall_axis(ax, unit: str) -> None:
     ax.set_xlabel(f"wall-clock time ({unit})")
 
 
+THRESHOLD_REACH = 0.25
+"""How far beyond the data (a share of their span) a threshold line may stretch the axis;
+farther, it is named in a corner instead, so the axis fits the data."""
+
+
 def threshold(ax, value: float, horizontal: bool = True) -> None:
-    """The solve threshold as a dashed line, when the env has one."""
-    if math.isfinite(value):
+    """The solve threshold as a dashed line, when the env has one and lies near the data; a
+    threshold far outside the data is named in the axes' corner, not drawn, so the axis spans
+    the data (hardcore walker runs in -100 .. 0 against a threshold of 300)."""
+    if not math.isfinite(value):
+        return
+    lim = ax.dataLim
+    lo, hi = (lim.y0, lim.y1) if horizontal else (lim.x0, lim.x1)
+    span = hi - lo if math.isfinite(hi - lo) and hi > lo else abs(hi) or 1.0
+    if lim.height == 0 and lim.width == 0 or (lo - THRESHOLD_REACH * span <= value <= hi + THRESHOLD_REACH * span):
         (ax.axhline if horizontal else ax.axvline)(value, **style.THRESHOLD_STYLE, label="solve threshold")
+        return
+    where = ("above" if value > hi else "below") if horizontal else ("right of" if value > hi else "left of")
+    ax.text(
+        0.99,
+        0.98,
+        f"solve threshold {value:g} ({where} the axis)",
+        transform=ax.transAxes,
+        ha="right",
+        va="top",
+        fontsize=7,
+        color="#555555",
+        gid="threshold-note",
+    )
 
 
 def title(summary: pd.DataFrame, what: str) -> str:

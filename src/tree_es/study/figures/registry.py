@@ -20,7 +20,7 @@ from .. import style
 from .across import across_envs
 from .common import FigureData, FigureOptions, save
 from .curves import growth_variants, learning_curves, learning_curves_wall, tree_growth
-from .scores import improvement, iqm_ci, score_boxes, solved_fraction, sweep
+from .scores import improvement, iqm_ci, score_boxes, sweep
 from .tree import best_tree
 
 Needs = Literal["runs", "trees", "trees+baselines", "sweep", "growth"]
@@ -193,15 +193,6 @@ FIGURES: dict[str, FigureKind] = {
             report="Hyperparameter sweep on {env}: the test score of every run against each configuration "
             "column that differs between the experiments of the table; lines join the medians. Drawn only "
             "when several experiments of an environment share a model label.",
-        ),
-        FigureKind(
-            "solved",
-            solved_fraction,
-            per_env=False,
-            caption="Fraction of runs solved, per environment and model.",
-            report="Fraction of seeds whose final test score reached the solve threshold, per environment "
-            "and model; the numbers are solved / completed runs. Runs that did not finish are not counted "
-            "and are named under the figure.",
         ),
         FigureKind(
             "across",

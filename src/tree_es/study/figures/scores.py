@@ -1,4 +1,4 @@
-"""Figures of the final test scores (thesis ch. 3): per-seed boxes, the fraction solved, the
+"""Figures of the final test scores (thesis ch. 3): per-seed points and boxes, the
 interquartile mean with its bootstrap CI, the probability of improvement of trees over the
 baselines (tree_es.study.stats), and hyperparameter sweeps.
 """
@@ -20,16 +20,19 @@ from .common import (
     missing_note,
     new_figure,
     note,
-    solved_counts,
     swept_columns,
     threshold,
     threshold_of,
     title,
 )
 
+MIN_BOX = 5
+"""Fewest runs a box is drawn for: quartiles of fewer points say less than the points themselves."""
+
 
 def score_boxes(data: FigureData, slug: str | None, options: FigureOptions):
-    """Final test score per label: a box over the seeds, each seed a point, the IQM a diamond."""
+    """Final test score per label: each seed a point, the IQM a diamond, and a box over the
+    seeds where there are at least `MIN_BOX`."""
     s = data.env(slug).dropna(subset=["test_mean"])
     group, keys, colors = groups(s)
     fig, axes = new_figure(width=max(4.0, 1.1 * len(keys) + 1.5))
@@ -38,56 +41,28 @@ def score_boxes(data: FigureData, slug: str | None, options: FigureOptions):
         empty(ax, "no runs yet")
     else:
         values = [s[s[group] == k]["test_mean"].to_numpy(float) for k in keys]
-        box = ax.boxplot(
-            values,
-            positions=range(len(keys)),
-            widths=0.5,
-            showfliers=False,
-            patch_artist=True,
-            medianprops={"color": "#333333"},
-        )
-        for patch, k in zip(box["boxes"], keys):
-            patch.set_facecolor(colors[k])
-            patch.set_alpha(0.3)
+        boxed = [i for i, y in enumerate(values) if len(y) >= MIN_BOX]
+        if boxed:
+            box = ax.boxplot(
+                [values[i] for i in boxed],
+                positions=boxed,
+                widths=0.5,
+                showfliers=False,
+                patch_artist=True,
+                medianprops={"color": "#333333"},
+            )
+            for patch, i in zip(box["boxes"], boxed):
+                patch.set_facecolor(colors[keys[i]])
+                patch.set_alpha(0.3)
         for i, (k, y) in enumerate(zip(keys, values)):
             ax.scatter(i + jitter(len(y), seed=i), y, s=24, color=colors[k], zorder=3, edgecolor="black", linewidth=0.4)
             ax.scatter([i], [stats.iqm(y)], marker="D", s=30, color="black", zorder=4, label="IQM" if i == 0 else None)
         threshold(ax, threshold_of(s))
         ax.set_xticks(range(len(keys)), keys, rotation=20 if len(keys) > 4 else 0)
         ax.set_ylabel("test return (mean over episodes)")
-        ax.legend(loc="best")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small")
     ax.set_title(title(s, "test scores"))
     note(fig, missing_note(data.missing, slug))
-    return fig
-
-
-def solved_fraction(data: FigureData, slug: str | None, options: FigureOptions):
-    """Fraction of seeds solved, one panel per environment, one bar per label."""
-    summary = data.summary
-    slugs = list(dict.fromkeys(summary["slug"])) if not summary.empty else []
-    fig, axes = new_figure(width=max(4.0, 3.0 * max(len(slugs), 1)), ncols=max(len(slugs), 1), sharey=True)
-    if not slugs:
-        empty(axes[0, 0], "no runs yet")
-    counts = solved_counts(summary) if slugs else summary.iloc[0:0]
-    for ax, slug in zip(axes[0], slugs):
-        s = summary[summary["slug"] == slug]
-        c = counts[counts["slug"] == slug].set_index("label")
-        keys = style.labels_in_order(c.index)
-        ax.bar(range(len(keys)), [c.loc[k, "fraction"] for k in keys], color=[style.color(k) for k in keys], width=0.7)
-        for i, k in enumerate(keys):
-            ax.text(
-                i,
-                c.loc[k, "fraction"] + 0.02,
-                f"{int(c.loc[k, 'solved'])}/{int(c.loc[k, 'runs'])}",
-                ha="center",
-                va="bottom",
-                fontsize=8,
-            )
-        ax.set_xticks(range(len(keys)), keys, rotation=45, ha="right")
-        ax.set_ylim(0, 1.12)
-        ax.set_title(title(s, "")[:-2], fontsize=9)
-    axes[0, 0].set_ylabel("fraction of seeds solved")
-    note(fig, missing_note(data.missing))
     return fig
 
 
@@ -123,6 +98,10 @@ def iqm_ci(data: FigureData, slug: str | None, options: FigureOptions):
     return fig
 
 
+POI_MIN_WIDTH = 0.03
+"""Narrowest interval the probability-of-improvement figure draws (a zero-width one shows as this)."""
+
+
 def improvement(data: FigureData, slug: str | None, options: FigureOptions):
     """Probability that each tree variant beats each baseline on test score, with CI."""
     s, alpha = data.env(slug), options.alpha
@@ -135,14 +114,17 @@ def improvement(data: FigureData, slug: str | None, options: FigureOptions):
         empty(ax, "no tree and baseline runs to compare")
     else:
         for i, r in enumerate(table.itertuples()):
-            # clip_on=False: a probability of 0 or 1 sits on the axis edge, drawn whole
+            # clip_on=False: a probability of 0 or 1 sits on the axis edge, drawn whole; an
+            # interval narrower than POI_MIN_WIDTH is drawn that wide, so it shows as an interval
+            lo, hi = min(r.poi_lo, r.poi - POI_MIN_WIDTH / 2), max(r.poi_hi, r.poi + POI_MIN_WIDTH / 2)
             ax.errorbar(
                 [r.poi],
                 [i],
-                xerr=[[r.poi - r.poi_lo], [r.poi_hi - r.poi]],
+                xerr=[[r.poi - lo], [hi - r.poi]],
                 fmt="o",
                 color=style.color(r.label_x),
-                capsize=3,
+                capsize=4,
+                elinewidth=2,
                 markersize=6,
                 clip_on=False,
                 gid=f"poi:{r.label_x}>{r.label_y}",
