@@ -359,6 +359,28 @@ def test_tree_diagram_boxes_never_overlap(depth, leaf):
     plt.close(fig)
 
 
+def test_a_tree_too_big_for_its_rules_is_drawn_numbered_and_legible_at_print_size():
+    import matplotlib.pyplot as plt
+
+    from tree_es.study.figures.tree import MIN_PRINT_FONT, print_font
+    from tree_es.tree import Tree
+
+    # a walker-sized tree: 24 inputs, 4 actions, linear leaves, depth 3 (15 nodes)
+    names, actions = [f"x{i}" for i in range(24)], ["hip1", "knee1", "hip2", "knee2"]
+    tree = Tree.complete(3, 24, 4, "linear", np.random.default_rng(0), init_scale=3.0)
+    with style.use():
+        fig = tree_diagram(tree, names, actions, False, list(range(1, 16)), "walker", ids=list(range(100, 115)))
+    assert print_font(fig) >= MIN_PRINT_FONT
+    labels = [t.get_text() for t in fig.axes[0].texts if t.get_gid() == "tree-node"]
+    assert labels[:2] == ["split 100", "split 101"] and labels[3] == "leaf 103"
+    plt.close(fig)
+    small = Tree.complete(1, 8, 4, "constant", np.random.default_rng(0), init_scale=3.0)
+    with style.use():
+        fig = tree_diagram(small, LANDER_FEATURES, LANDER_ACTIONS, True, None, "lander")
+    assert print_font(fig) >= MIN_PRINT_FONT and "split" not in fig.axes[0].texts[0].get_text()
+    plt.close(fig)
+
+
 def test_tied_scores_pick_one_run_in_figure_text_and_rollout(tmp_path):
     """CartPole's capped 500s tie often: the tree figure, the chapter's macros and the rollout
     all take tree_es.study.aggregate.best_run's choice (first experiment of the table among

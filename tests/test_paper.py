@@ -481,6 +481,10 @@ def test_thesis_builds_from_a_tiny_result_set(summary_csv, tmp_path):
         table.parent.mkdir(parents=True, exist_ok=True)
         label = labels.get(table.stem, f"tab:{table.stem}")
         table.write_text(f"\\caption{{{latex.tex_escape(table.stem)}}}\\label{{{label}}}\n{tabular}")
+    # the hyperparameters are a longtable, input outside any float
+    (base / "tables" / "hyperparameters.tex").write_text(
+        "\\begin{longtable}{ll}\\caption{hyperparameters}\\label{tab:hyperparameters}\\\\ a & b\\end{longtable}\n"
+    )
     generated = base / "generated"
     macros.write_numbers(summary_csv, generated / "numbers.tex", HARDWARE, SOFTWARE, reps=200, facts=FACTS)
     sections.write_setup(summary_csv, generated / "setup_envs.tex", facts=FACTS)
@@ -543,7 +547,7 @@ def test_thesis_builds_for_the_thesis_environments(tmp_path):
     }
     table = base / "tables" / "hyperparameters.tex"
     table.parent.mkdir(parents=True)
-    table.write_text("\\caption{H}\\label{tab:hyperparameters}\\begin{tabular}{l}x\\end{tabular}\n")
+    table.write_text("\\begin{longtable}{l}\\caption{H}\\label{tab:hyperparameters}\\\\ x\\end{longtable}\n")
     generated = base / "generated"
     numbers = macros.write_numbers(summary, generated / "numbers.tex", HARDWARE, SOFTWARE, reps=200, facts=facts)
     sections.write_setup(summary, generated / "setup_envs.tex", facts=facts)

@@ -181,12 +181,13 @@ def test_hyperparameter_table_lists_the_config_in_force():
     experiments = load_experiments(ROOT / "config" / "experiments.tsv", check_envs=False)
     tex = tables.hyperparameter_latex(experiments, "config/experiments.tsv")
     for e in experiments:
-        assert tables.tex_escape(e.name) + " & " in tex
-    assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps" in tex
+        assert " & " + tables.tex_escape(e.name) in tex or tables.tex_escape(e.name) + " & " in tex
+    assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps & " in tex
     assert r"\texttt{sigma0} = 0.5" in tex  # constant over the table: in the note
+    assert r"\begin{longtable}{@{}lrrrrrrr@{}}" in tex  # a column per experiment of the widest env (7)
     sweep = load_experiments(ROOT / "config" / "sweep.tsv", check_envs=False)
-    header = tables.hyperparameter_latex(sweep, "config/sweep.tsv").split(r"\midrule")[0]
-    assert "popsize" in header and "sigma0" in header and "patience" in header
+    rows = [r.split(" & ")[0] for r in tables.hyperparameter_latex(sweep, "config/sweep.tsv").splitlines()]
+    assert {"popsize", "sigma0", "patience"} <= set(rows)  # what varies: one row each
 
 
 def test_hyperparameter_zeros_are_named():

@@ -18,6 +18,11 @@ from .common import FigureData, FigureOptions, empty, missing_note, new_figure, 
 
 TREE_FONT = 9.0
 """Points: the text in the node boxes (the visit counts and edge labels are a point smaller)."""
+PRINT_WIDTH, PRINT_HEIGHT = 6.3, 4.8
+"""Inches the chapter prints a tree figure in at most (the text width, half the text height)."""
+MIN_PRINT_FONT = 7.0
+"""Points: the smallest text of a tree figure at print size; a tree whose full rules would print
+smaller is drawn with numbered nodes, its rules in the env's rules table."""
 TREE_WRAP = 42
 """Characters: a longer line of a box wraps between terms."""
 _GAP_X, _GAP_Y, _MARGIN = 0.25, 0.45, 0.1  # inches between sibling subtrees, between levels, around
@@ -52,6 +57,18 @@ def _wrap(first: str, terms: list[str], last: str = "", width: int = TREE_WRAP) 
         else:
             line += ("" if line.endswith(("(", "[", " ")) or not line else " ") + term
     return lines + [line]
+
+
+def print_font(fig) -> float:
+    """The smallest font of a tree figure once shrunk to the chapter's print size."""
+    w, h = fig.get_size_inches()
+    return (TREE_FONT - 1) * min(1.0, PRINT_WIDTH / w, PRINT_HEIGHT / h)
+
+
+def compact_label(node, index: int) -> str:
+    """A node's box in the compact drawing: its pre-order number in the saved model, as the
+    rules table names it."""
+    return f"leaf {index}" if node.is_leaf else f"split {index}"
 
 
 def node_label(node, names: Sequence[str], actions: Sequence[str], discrete: bool) -> str:
@@ -114,8 +131,9 @@ def _place(node, block: dict[int, float], width: dict[int, float]) -> dict[int, 
     return x
 
 
-def _node_texts(ax, nodes, names, actions, discrete, visits):
-    """Each node's box text and visit count, placed at (0, 0) until the layout moves them."""
+def _node_texts(ax, nodes, names, actions, discrete, visits, ids=None):
+    """Each node's box text and visit count, placed at (0, 0) until the layout moves them;
+    with `ids` (the saved model's pre-order number of each node), numbered boxes instead of rules."""
     boxes, counts = {}, {}
     for i, n in enumerate(nodes):
         unvisited = visits is not None and visits[i] == 0
@@ -125,7 +143,7 @@ def _node_texts(ax, nodes, names, actions, discrete, visits):
             box = {"boxstyle": "square,pad=0.45", "facecolor": "white", "edgecolor": "#333333"}
         if unvisited:
             box.update(facecolor="#f0f0f0", edgecolor="#bbbbbb")
-        label = node_label(n, names, actions, discrete)
+        label = compact_label(n, ids[i]) if ids is not None else node_label(n, names, actions, discrete)
         boxes[id(n)] = ax.text(
             0,
             0,
@@ -181,13 +199,28 @@ def tree_diagram(
     discrete: bool,
     visits: Sequence[int] | None = None,
     title: str | None = None,
+    ids: Sequence[int] | None = None,
 ):
     """A tree drawn top down: splits as square boxes with 'yes' (> 0, left) and 'no' edges,
     leaves as round boxes, visit counts under the boxes (unvisited nodes greyed out).
 
     Boxes are measured with the renderer first; levels are as tall as their tallest box and
-    the figure grows with the tree (data units are inches), so boxes never overlap.
+    the figure grows with the tree (data units are inches), so boxes never overlap. When the
+    full rules would print below MIN_PRINT_FONT, the nodes are drawn numbered instead (`ids`,
+    the saved model's pre-order numbers; default: this tree's), their rules left to the table.
     """
+    fig = _diagram(tree, names, actions, discrete, visits, title, None)
+    if print_font(fig) >= MIN_PRINT_FONT:
+        return fig
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    numbers = list(ids) if ids is not None else list(range(tree.n_nodes))
+    return _diagram(tree, names, actions, discrete, visits, title, numbers)
+
+
+def _diagram(tree, names, actions, discrete, visits, title, ids):
+    """`tree_diagram` drawn once: full rules, or numbered nodes with `ids`."""
     import matplotlib.pyplot as plt
 
     names = list(names or (f"x{i}" for i in range(tree.n_inputs)))
@@ -204,7 +237,7 @@ def tree_diagram(
     fig.set_layout_engine("none")
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.axis("off")
-    boxes, counts = _node_texts(ax, nodes, names, actions, discrete, visits)
+    boxes, counts = _node_texts(ax, nodes, names, actions, discrete, visits, ids)
     top = ax.set_title(title or "", loc="center")
     fig.canvas.draw()  # lays out the bbox patches, which are then measured
     renderer, dpi = fig.canvas.get_renderer(), fig.dpi  # type: ignore[attr-defined]  # Agg canvases have it
@@ -245,7 +278,7 @@ def node_count(n: int) -> str:
 def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
     """The best tree run of an environment (tree_es.study.aggregate.best_run) as a diagram."""
     from ...records import load_model
-    from ...tree import prune_with_visits
+    from ...tree import prune_unvisited, prune_with_visits
 
     run = best_run(data.summary, slug, trees_only=True)
     fig = None
@@ -253,7 +286,9 @@ def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
         model, meta = load_model(Path(run["path"], "tree.json"))
         tree, visits = model.tree, meta.get("visits")
         size = node_count(tree.n_nodes)
-        if visits is not None:  # draw what acts on the test episodes (issue 7: pruned trees)
+        ids = list(range(tree.n_nodes))
+        if visits is not None:  # draw what acts on the test episodes, pruned
+            _, ids = prune_unvisited(tree, list(visits), return_index=True)
             tree, visits = prune_with_visits(tree, visits)
             if tree.n_nodes < model.tree.n_nodes:
                 size = f"{tree.n_nodes} of {model.tree.n_nodes} nodes after pruning unvisited ones"
@@ -268,6 +303,7 @@ def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
             bool(meta.get("discrete", True)),
             visits,
             title(data.env(slug), what),
+            ids,
         )
     if fig is None:
         fig, axes = new_figure(width=4.0, height=2.0)

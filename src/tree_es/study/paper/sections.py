@@ -69,17 +69,26 @@ def _table_lines(table: Path, base: Path) -> list[str]:
     """
     ref = _rel(table, base)
     text = table.read_text() if table.exists() else ""
+    if table.exists() and r"\caption" not in text:  # a table with nothing to show (a comment alone)
+        return []
     if r"\begin{table" in text or r"\begin{longtable" in text:
         return [rf"\input{{{ref}}}", ""]
     return [r"\begin{table}[tbp]", r"\centering\FitTabular", rf"\input{{{ref}}}", r"\end{table}", ""]
 
 
+TALL_FIGURES = ("tree",)
+"""Figure kinds printed up to half the text height (tree_es.study.figures.tree.PRINT_HEIGHT),
+so their text stays legible; the others are capped at 0.3 of it, two to a page with text."""
+
+
 def _figure(path: Path, base: Path, caption: str, label: str, where: str = "tbp") -> list[str]:
-    """A figure float, capped in height so two fit on a page with text."""
+    """A figure float, capped in height so two fit on a page with text (tall kinds: one)."""
+    kind = kind_of(path.stem)
+    height = "0.5" if kind is not None and kind.name in TALL_FIGURES else "0.3"
     return [
         rf"\begin{{figure}}[{where}]",
         r"\centering",
-        rf"\includegraphics[width=\linewidth,height=0.3\textheight,keepaspectratio]{{{_rel(path, base)}}}",
+        rf"\includegraphics[width=\linewidth,height={height}\textheight,keepaspectratio]{{{_rel(path, base)}}}",
         rf"\caption{{{caption}}}",
         rf"\label{{{label}}}",
         r"\end{figure}",
@@ -196,6 +205,25 @@ def write_sections(
             level,
             everything,
         )
+    for slug in growth_only(everything, slugs):
+        group = everything[everything["slug"] == slug]
+        env = str(group["env_key"].iloc[0])
+        e = group["env_id"].iloc[0]
+        slugs.append(slug)
+        lines += ["", rf"\{level}{{{texttt(env)}}}\label{{sec:results-{e}}}", ""]
+        lines.append(
+            "Only the growth comparison of this environment has runs here; the runs of its main rows are "
+            "not in the results yet, so it has no results of its own.\n"
+        )
+        lines += _growth_block(
+            e,
+            slug,
+            everything,
+            [t for t in table_paths if t.stem == f"growth_{slug}"],
+            [p for p in figure_paths if p.stem == f"growthrules_{slug}"],
+            base,
+        )
+        lines.append(r"\clearpage")
     rest_tables = [t for t in table_paths if env_of(t, slugs) is None]
     rest_figures = [p for p in figure_paths if env_of(p, slugs) is None]
     if rest_tables or rest_figures:
@@ -212,6 +240,14 @@ def write_sections(
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     return envs_in_order(frame)
+
+
+def growth_only(everything: pd.DataFrame, slugs: Sequence[str]) -> list[str]:
+    """Envs with growth-variant runs but no run of the comparison (`slugs`: those with one)."""
+    roles = everything["role"].fillna("model") if "role" in everything.columns else None
+    if roles is None:
+        return []
+    return [s for s in dict.fromkeys(everything.loc[roles != "model", "slug"]) if s not in set(slugs)]
 
 
 def absent_envs_text(missing: pd.DataFrame | None, present: set[str]) -> str | None:
