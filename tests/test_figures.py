@@ -292,14 +292,23 @@ def test_growth_comparison_tells_overlapping_medians_apart(tmp_path):
     medians = {ln.get_gid(): ln for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("median:")}
     assert list(medians) == ["median:tl", "median:g1", "median:g2", "median:g3"]
     looks = [(ln.get_color(), ln.get_linestyle(), ln.get_marker(), ln.get_markevery()) for ln in medians.values()]
+    # every row is a tree/linear variant: its colour, as in every other figure; told apart by style
+    green = style.color("tree/linear")
     assert looks == [
-        (style.OKABE_ITO["blue"], "-", "o", (0.0, 0.12)),
-        (style.OKABE_ITO["orange"], "--", "s", (0.06, 0.12)),
-        (style.OKABE_ITO["bluish green"], "-.", "^", (0.03, 0.12)),
-        (style.OKABE_ITO["reddish purple"], ":", "D", (0.09, 0.12)),
+        (green, "-", "o", (0.0, 0.12)),
+        (green, "--", "s", (0.06, 0.12)),
+        (green, "-.", "^", (0.03, 0.12)),
+        (green, ":", "D", (0.09, 0.12)),
     ]
     for ln in medians.values():  # all at 1 node over the whole grid, g1 carried past its end
         assert ln.get_ydata().tolist() == [1.0] * 20
+    # legends name the growth rule in words, never the experiment's code name; the real node limit
+    names = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert names[0] == "grows from depth 1 on validation stalls (50 gen.), cold restarts (main) (median)"
+    assert not any(n.split(" ")[0] in ("tl", "g1", "g2", "g3") for n in names)
+    assert [ln.get_gid() for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("node-limit")] == [
+        "node-limit:15"
+    ]
     import matplotlib.pyplot as plt
 
     plt.close(fig)

@@ -128,6 +128,20 @@ def equal_terms(frame: pd.DataFrame) -> tuple[bool, bool]:
     return len(budgets) <= 1, len(seeds) <= 1
 
 
+def short_rule(row: pd.Series | dict) -> str:
+    """A row's growth rule as a figure legend names it: fixed depth, or where it starts, what
+    stalls it grows on and how CMA-ES restarts (no config keys)."""
+    depth = _first(row, "init_depth", "?")
+    depth = int(depth) if isinstance(depth, float) else depth
+    if str(_first(row, "growth", "?")) == "off":
+        return f"fixed depth {depth}"
+    signal = {"train": "training", "validation": "validation"}.get(str(_first(row, "stagnation", "")), "?")
+    patience = _first(row, "patience", "?")
+    patience = int(patience) if isinstance(patience, float) else patience
+    restart = str(_first(row, "growth_restart", "?"))
+    return f"grows from depth {depth} on {signal} stalls ({patience} gen.), {restart} restarts"
+
+
 def growth_numbers(
     summary: pd.DataFrame, slug: str, reps: int = 2000, alpha: float = 0.05, seed: int = 0
 ) -> pd.DataFrame:

@@ -109,6 +109,22 @@ def group_styles(groups: Iterable[str]) -> dict[str, GroupStyle]:
     }
 
 
+def variant_styles(groups: Iterable[str], labels: Iterable[str]) -> dict[str, GroupStyle]:
+    """Styles for groups that are variants of model labels (the growth comparison): each in
+    its label's fixed colour, told apart by line style and marker, so the colours keep the
+    meaning they have in every other figure."""
+    groups, labels = list(groups), list(labels)
+    return {
+        g: GroupStyle(
+            color(label),
+            GROUP_LINESTYLES[i % len(GROUP_LINESTYLES)],
+            GROUP_MARKERS[i % len(GROUP_MARKERS)],
+            (MARK_EVERY * _spread(i), MARK_EVERY),
+        )
+        for i, (g, label) in enumerate(zip(groups, labels))
+    }
+
+
 def _spread(i: int) -> float:
     """The i-th of 0, 1/2, 1/4, 3/4, 1/8, 5/8, ... (bit-reversed i): the first n of them split
     [0, 1) evenly whenever n is a power of two."""

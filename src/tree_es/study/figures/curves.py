@@ -9,12 +9,9 @@ of the runs' wall-clock seconds.
 
 from __future__ import annotations
 
-import math
-
 import pandas as pd
 
 from .. import style
-from ..aggregate import growth_runs
 from ..budget import STEPS, WALL
 from .common import (
     FigureData,
@@ -116,14 +113,22 @@ def tree_growth(data: FigureData, slug: str | None, options: FigureOptions):
 
 
 def growth_variants(data: FigureData, slug: str | None, options: FigureOptions):
-    """The growth comparison of one env (tree_es.study.aggregate.growth_runs): tree size
-    against env steps per experiment, its growth variants beside the main tree row."""
-    s = growth_runs(data.all_summary, str(slug))
+    """The growth comparison of one env (tree_es.study.growth.comparison_runs): tree size
+    against env steps per experiment, its growth variants beside the main tree row, each named
+    by its growth rule in words and drawn in its model's colour."""
+    from ..growth import comparison_runs, short_rule
+
+    s = comparison_runs(data.all_summary, str(slug))
     c = data.all_curves
     c = c[c["slug"] == slug]
     c = c[c["experiment"].isin(set(s["experiment"]))]
+    c = c.merge(s[["experiment", "seed"]], on=["experiment", "seed"])  # the comparison's seeds only
     keys = list(dict.fromkeys(s["experiment"]))
-    fig = _sizes(s, c, "experiment", keys, style.group_styles(keys), options, "growth variants (| = growth)")
+    first = {k: s[s["experiment"] == k].iloc[0] for k in keys}
+    roles = {k: str(first[k].get("role", "model")) if "role" in s else "model" for k in keys}
+    names = {k: short_rule(first[k]) + (" (main)" if roles[k] == "model" else "") for k in keys}
+    styles = style.variant_styles(keys, [str(first[k]["label"]) for k in keys])
+    fig = _sizes(s, c, "experiment", keys, styles, options, "growth rules (| = growth)", names)
     note(fig, missing_note(data.all_missing[data.all_missing["experiment"].isin(keys)], slug))
     return fig
 
@@ -136,9 +141,12 @@ def _sizes(
     styles: dict[str, style.GroupStyle],
     options: FigureOptions,
     what: str,
+    names: dict[str, str] | None = None,
 ):
     """Nodes against env steps: each run a thin step line ticked where it grew, the median per
-    group bold in the group's style (line style and markers too, for experiments)."""
+    group bold in the group's style (line style and markers too, for experiments), named by
+    `names` (default: the group's key); each node limit a dotted line in its groups' colour."""
+    names = names or {k: str(k) for k in keys}
     c = size_during_generations(c)
     fig, axes = new_figure()
     ax = axes[0, 0]
@@ -168,14 +176,36 @@ def _sizes(
                 where="post",
                 **styles[key].line(),
                 linewidth=2,
-                label=f"{key} (median)",
+                label=f"{names[key]} (median)",
                 gid=f"median:{key}",
             )
-        max_nodes = pd.to_numeric(s.get("max_nodes"), errors="coerce").max() if "max_nodes" in s else math.nan
-        if math.isfinite(max_nodes):
-            ax.axhline(max_nodes, color="#999999", linestyle=":", linewidth=1, label="max_nodes")
+        caps = node_limits(s, group, keys)
+        for cap, owners in caps.items():
+            shared = len(caps) == 1
+            ax.axhline(
+                cap,
+                color="#999999" if shared else styles[owners[0]].color,
+                linestyle=":",
+                linewidth=1,
+                label=f"node limit {cap:g}"
+                if shared
+                else f"node limit {cap:g} ({', '.join(names[k] for k in owners)})",
+                gid=f"node-limit:{cap:g}",
+            )
         steps_axis(ax)
         ax.set_ylabel("nodes")
-        ax.legend(loc="best")
+        ax.set_ylim(0, max([*caps, float(pd.to_numeric(c["n_nodes"], errors="coerce").max())]) * 1.08)
+        legend(fig, ax)
     ax.set_title(title(s, what))
     return fig
+
+
+def node_limits(s: pd.DataFrame, group: str, keys: list[str]) -> dict[float, list[str]]:
+    """Each node limit (max_nodes) of the runs drawn, with the groups whose runs have it."""
+    if "max_nodes" not in s.columns:
+        return {}
+    out: dict[float, list[str]] = {}
+    for key in keys:
+        for cap in pd.to_numeric(s.loc[s[group] == key, "max_nodes"], errors="coerce").dropna().unique():
+            out.setdefault(float(cap), []).append(key)
+    return out
