@@ -205,14 +205,15 @@ def test_learning_curves_against_wall_time_are_a_registered_figure(results):
     runs = figures.EnvRuns(trees=True, baselines=True, sweep=False)
     assert "curves_wall_CartPole-v1" in figures.figure_stems({"CartPole-v1": runs})
     stopped = "carried forward flat at its last value"
-    assert stopped in kind.caption and stopped in figures.FIGURES["curves"].caption and stopped in kind.report
-    # the tree-size figures carry their medians forward too, and say so in the same words
-    sentence = next(s + "." for s in figures.FIGURES["curves"].caption.split(". ") if stopped in s)
+    # the shared explanation is said once, before the results; the captions stay short
+    sentence = next(s + "." for s in figures.registry.CONVENTIONS.split(". ") if stopped in s)
     assert sentence == (
         "A run that stopped before the longest one (solved, or out of budget) is carried forward flat at its last value."
     )
     for name in ("curves", "curves_wall", "growth", "growthrules"):
-        assert sentence in figures.FIGURES[name].caption and sentence in figures.FIGURES[name].report, name
+        assert sentence not in figures.FIGURES[name].caption and sentence in figures.FIGURES[name].report, name
+    assert max(len(k.caption) for k in figures.FIGURES.values()) < 320
+    assert not any("max_nodes" in k.caption or "max_nodes" in k.report for k in figures.FIGURES.values())
     data = FigureData.read(results / "summary.csv", results / "missing.csv", results / "curves.csv")
     with style.use():
         fig = learning_curves_wall(data, "CartPole-v1", FigureOptions(grid_points=20, reps=50))

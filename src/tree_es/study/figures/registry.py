@@ -77,6 +77,14 @@ _WALL = (
     "validation, summed over resumptions), on the machine and with the workers it ran with."
 )
 
+CONVENTIONS = (
+    r"In the figures, a line over seeds is their interquartile mean (IQM) with its \ConfidencePct{} "
+    r"bootstrap band, and the dashed line is the solve threshold; a threshold far outside the data is "
+    r"named in the corner of the axes instead. " + _STOPPED + " " + _STEPS + " " + _WALL
+)
+"""What every figure of the chapter shares, said once before the results (tree_es.study.paper.sections),
+so the captions stay short."""
+
 FIGURES: dict[str, FigureKind] = {
     k.name: k
     for k in (
@@ -84,13 +92,8 @@ FIGURES: dict[str, FigureKind] = {
             "curves",
             learning_curves,
             curves=True,
-            caption="Learning curves against environment steps (training plus validation): the best training "
-            "return so far (left; the best of each generation's means over a few episodes, so optimistic) and "
-            "the incumbent's mean return on the fixed validation episodes (right); the interquartile mean over "
-            r"seeds with its \ConfidencePct{} bootstrap confidence band; the dashed line is the solve threshold. "
-            + _STOPPED
-            + " "
-            + _STEPS,
+            caption=r"Learning curves against environment steps: the best training return so far (left) and the "
+            r"incumbent's validation return (right).",
             report="Learning curves on {env} against environment steps, training plus validation. Left: the "
             "best training return found so far (the best of each generation's means over a few training "
             "episodes, so it runs ahead of what the policy returns). Right: the incumbent's mean return on "
@@ -103,10 +106,7 @@ FIGURES: dict[str, FigureKind] = {
             "curves_wall",
             learning_curves_wall,
             curves=True,
-            caption="Learning curves against wall-clock time: the best training return so far (left) and the "
-            "incumbent's mean return on the fixed validation episodes (right), as in the learning curves "
-            r"against steps; the interquartile mean over seeds with its \ConfidencePct{} bootstrap confidence "
-            "band; the dashed line is the solve threshold. " + _STOPPED + " " + _WALL,
+            caption="Learning curves against wall-clock time, as against environment steps.",
             report="Learning curves on {env} against wall-clock time. Left: the best training return found so "
             "far; right: the incumbent's mean return on the fixed validation episodes. Each run is carried "
             "forward on a common grid of seconds; the line is the interquartile mean (IQM) over seeds, the "
@@ -119,8 +119,8 @@ FIGURES: dict[str, FigureKind] = {
         FigureKind(
             "scores",
             score_boxes,
-            caption="Test returns of every run, one point per seed, with their quartiles (box) and "
-            "interquartile mean (diamond); the dashed line is the solve threshold.",
+            caption="Test return of every run (points), their interquartile mean (diamond) and, over five or more "
+            "runs, their quartiles (box).",
             report="Final test scores on {env}: each point is one seed's mean return over its held-out test "
             "episodes, the box their quartiles, the black diamond their interquartile mean; the dashed line "
             "is the solve threshold. Missing runs, if any, are named under the figure.",
@@ -128,8 +128,8 @@ FIGURES: dict[str, FigureKind] = {
         FigureKind(
             "iqm",
             iqm_ci,
-            caption=r"Interquartile mean of the test returns of each model with its \ConfidencePct{} "
-            "stratified bootstrap confidence interval.",
+            caption=r"Interquartile mean of the test returns per model, with its \ConfidencePct{} stratified bootstrap "
+            "interval.",
             report="Interquartile mean (IQM) of the test score per model on {env}, with a stratified "
             'bootstrap confidence interval (Agarwal et al., 2021, "Deep Reinforcement Learning at the Edge '
             'of the Statistical Precipice"); n is the number of seeds; the dashed line is the solve threshold.',
@@ -139,34 +139,33 @@ FIGURES: dict[str, FigureKind] = {
             tree_growth,
             needs="trees",
             curves=True,
-            caption="Size of the trees (nodes) against environment steps (training plus validation), median "
-            "over seeds; ticks mark growths, the dotted line the node limit. " + _STOPPED,
+            caption="Tree size against environment steps: each run thin, ticked where it grew, the median bold; "
+            "dotted, the node limit.",
             report="Tree size on {env}: nodes of the current tree against environment steps (training plus "
             "validation), each run a thin "
             "line with a tick where the tree grew (thesis Algorithm 3, on stagnation), the bold line the "
-            "median over seeds; the dotted line is max_nodes. " + _STOPPED,
+            "median over seeds; the dotted line is the node limit. " + _STOPPED,
         ),
         FigureKind(
             "growthrules",
             growth_variants,
             needs="growth",
             curves=True,
-            caption="The growth comparison: size of the trees (nodes) against environment steps (training "
-            "plus validation) for each "
-            "growth variant and the main tree row of its model, each run a thin line ticked where it grew, "
-            "the median over seeds bold; the dotted line is the node limit. " + _STOPPED,
+            caption="The growth comparison: tree size against environment steps per growth rule, drawn as the tree "
+            "sizes are.",
             report="Growth comparison on {env}: nodes of the current tree against environment steps (training "
             "plus validation) for each "
             "growth variant of the table (rows with role growth: the thesis's rule, fixed depth, warm "
             "restarts, ...) and the main tree row of the same model, at the same budget. Thin lines are "
-            "runs, ticks their growths, bold lines the median over seeds; the dotted line is max_nodes. " + _STOPPED,
+            "runs, ticks their growths, bold lines the median over seeds; the dotted line is the node limit. "
+            + _STOPPED,
         ),
         FigureKind(
             "tree",
             best_tree,
             needs="trees",
-            caption="The best tree found, as it acts: each internal node with its full linear test, each "
-            "leaf with its action, both with their visit counts on the test episodes.",
+            caption="The best tree found, with its visit counts on the test episodes; where its rules are too long to "
+            "print legibly, its nodes are numbered as in its rules table.",
             report="The best tree on {env} (highest test score among the tree runs; ties: the experiment "
             "first in the table, then the lowest seed). Boxes are splits, written in full as the linear "
             'function of the observation features that sends an input left ("yes") when it is positive; '
@@ -177,9 +176,8 @@ FIGURES: dict[str, FigureKind] = {
             "poi",
             improvement,
             needs="trees+baselines",
-            caption=r"Probability that a run of each tree variant scores higher than a run of each "
-            r"continuous baseline, with \ConfidencePct{} bootstrap confidence intervals; at one half "
-            "(dashed) neither is ahead.",
+            caption=r"Probability that a run of each tree variant scores above a run of each baseline, with "
+            r"\ConfidencePct{} bootstrap intervals; dashed, one half.",
             report="Probability of improvement on {env}: the probability that a run of a tree variant scores "
             "higher on the test episodes than a run of a continuous baseline, with a bootstrap confidence "
             "interval (Agarwal et al., 2021). An interval above 0.5 (dashed) means the tree is better more "
@@ -199,11 +197,9 @@ FIGURES: dict[str, FigureKind] = {
             across_envs,
             per_env=False,
             anchors=True,
-            caption=r"All environments pooled: each run's test score normalized on its environment's scale (0 "
-            r"the worst run there, 1 the solve threshold, or the best run where there is none); left, the "
-            r"interquartile mean per model with its \ConfidencePct{} stratified bootstrap interval, each "
-            r"environment's runs resampled within it; right, the performance profile (fraction of runs "
-            r"above each normalized score, every environment weighing the same) with pointwise bands.",
+            caption=r"Environments pooled on fixed anchors (0 a uniformly random policy, 1 the solve threshold), "
+            r"sanity checks left out: the interquartile mean per model with its \ConfidencePct{} stratified "
+            r"bootstrap interval (left) and performance profiles with pointwise bands (right).",
             report="All environments pooled: each run's test score normalized on its environment's scale (0 the "
             "worst run there, 1 the solve threshold, or the best run where there is none). Left: the "
             "interquartile mean per model with its stratified bootstrap confidence interval; right: the "
