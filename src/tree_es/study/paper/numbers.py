@@ -381,7 +381,7 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
     for slug in dict.fromkeys(variants["slug"]):
         e = everything[everything["slug"] == slug]["env_id"].iloc[0]
         frame = growth.comparison_runs(everything, slug)
-        grown = pd.to_numeric(frame["growths"], errors="coerce").fillna(0) > 0
+        grown = pd.to_numeric(column(frame, "growths"), errors="coerce").fillna(0).to_numpy() > 0
         same_budget, same_seeds = growth.equal_terms(frame)
         m[f"GrowthTerms{e}"] = prose.growth_terms(same_budget, same_seeds, fmt_seeds(frame["seed"]))
         m[f"GrowthRepeats{e}"] = prose.growth_repeats(growth.same_runs(frame))
