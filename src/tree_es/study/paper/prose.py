@@ -128,6 +128,10 @@ def stop_rule(frame: pd.DataFrame) -> str:
     return ""
 
 
+def _disjoint(sets: Sequence[set]) -> bool:
+    return all(not (a & b) for i, a in enumerate(sets) for b in sets[i + 1 :])
+
+
 def choice_phrase(frame: pd.DataFrame, name: str, phrases: Mapping[str, str], default: str) -> str:
     """The phrase of a config choice in force; when runs differ, each phrase with the
     environments whose runs use it (in words, never the config's key)."""
@@ -136,10 +140,19 @@ def choice_phrase(frame: pd.DataFrame, name: str, phrases: Mapping[str, str], de
         value = values.iloc[0] if values is not None else default
         return phrases.get(value, tex_escape(value))
     where = frame["env_key"] if "env_key" in frame.columns else frame["env"]
+    # name the smallest set that tells the values apart: environments, else model labels, else both
+    envs = {v: set(where[values == v]) for v in dict.fromkeys(values)}
+    labels = {v: set(frame.loc[values == v, "label"]) for v in envs} if "label" in frame.columns else {}
     parts = []
-    for value in dict.fromkeys(values):
-        envs = join([texttt(x) for x in dict.fromkeys(where[values == value])])
-        parts.append(f"{phrases.get(value, tex_escape(value))} (on {envs})")
+    for value in envs:
+        if _disjoint(list(envs.values())):
+            said = "on " + join([texttt(x) for x in sorted(envs[value])])
+        elif labels and _disjoint(list(labels.values())):
+            said = "for " + join([textsf(x) for x in labels_in_order(labels[value])])
+        else:
+            pairs = frame.loc[values == value, ["label", "env_key" if "env_key" in frame.columns else "env"]]
+            said = join([f"{textsf(a)} on {texttt(b)}" for a, b in dict.fromkeys(map(tuple, pairs.to_numpy()))])
+        parts.append(f"{phrases.get(value, tex_escape(value))} ({said})")
     return ", or ".join(parts)
 
 
