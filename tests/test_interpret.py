@@ -336,3 +336,18 @@ def test_write_switches_replays_the_main_runs_only(tmp_path):
     tex = (tmp_path / "t" / "switches.tex").read_text()
     assert _body(tex)[0].startswith("CartPole-v1 & tree/constant & 1 & ")
     assert "or all of them where a run has fewer" in tex
+
+
+def test_rules_rows_split_a_leaf_by_condition_and_action_so_no_row_outgrows_a_page():
+    from tree_es.study.readout import rules_rows
+
+    rules = pd.DataFrame(
+        [{"leaf": 3, "conditions": "x > 0 and y <= 0", "rule": "hip1 = x; knee1 = y; hip2 = 1", "share": 0.5}]
+    )
+    rows = rules_rows({"rules": rules, "phases": pd.DataFrame()})
+    assert [r[:3] for r in rows] == [
+        ["3", "x $>$ 0 and", "hip1 = x"],
+        ["", r"y $\le$ 0", "knee1 = y"],
+        ["", "", "hip2 = 1"],
+    ]
+    assert [r[3] for r in rows] == [r"50.0\%", "", ""]
