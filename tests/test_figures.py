@@ -305,7 +305,7 @@ def test_growth_comparison_tells_overlapping_medians_apart(tmp_path):
         assert ln.get_ydata().tolist() == [1.0] * 20
     # legends name the growth rule in words, never the experiment's code name; the real node limit
     names = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert names[0] == "grows from depth 1 on validation stalls (50 gen.), cold restarts (main) (median)"
+    assert names[0] == "grows from depth 1 on validation stalls (50 gen.), cold restarts (main), median"
     assert not any(n.split(" ")[0] in ("tl", "g1", "g2", "g3") for n in names)
     assert [ln.get_gid() for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("node-limit")] == [
         "node-limit:15"

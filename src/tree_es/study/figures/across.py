@@ -75,6 +75,6 @@ def across_envs(data: FigureData, slug: str | None, options: FigureOptions):
     right.set_ylabel("fraction of runs with score > τ")
     right.set_ylim(-0.02, 1.02)
     right.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    fig.suptitle("all environments: normalized test scores", fontweight="bold")
+    fig.suptitle("environments pooled: test scores on fixed anchors", fontweight="bold")
     note(fig, missing_note(data.missing))
     return fig

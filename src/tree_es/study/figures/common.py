@@ -217,7 +217,9 @@ def legend(fig, ax) -> None:
     the threshold line."""
     handles, labels = ax.get_legend_handles_labels()
     if labels:
-        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
+        longest = max(len(label) for label in labels)
+        ncols = 1 if longest > 45 else 2 if longest > 22 else min(len(labels), 4)  # no wider than the panels
+        fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize="small")
 
 
 def note(fig, text: str | None) -> None:

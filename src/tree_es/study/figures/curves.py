@@ -176,7 +176,7 @@ def _sizes(
                 where="post",
                 **styles[key].line(),
                 linewidth=2,
-                label=f"{names[key]} (median)",
+                label=f"{names[key]}, median",
                 gid=f"median:{key}",
             )
         caps = node_limits(s, group, keys)

@@ -8,6 +8,7 @@ the test episodes stand under the boxes; unvisited nodes are pruned before drawi
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -23,6 +24,8 @@ PRINT_WIDTH, PRINT_HEIGHT = 6.3, 4.8
 MIN_PRINT_FONT = 7.0
 """Points: the smallest text of a tree figure at print size; a tree whose full rules would print
 smaller is drawn with numbered nodes, its rules in the env's rules table."""
+TITLE_WRAP = 60
+"""Characters: the title wraps, so it never makes the figure wider than its tree."""
 TREE_WRAP = 42
 """Characters: a longer line of a box wraps between terms."""
 _GAP_X, _GAP_Y, _MARGIN = 0.25, 0.45, 0.1  # inches between sibling subtrees, between levels, around
@@ -302,7 +305,7 @@ def best_tree(data: FigureData, slug: str | None, options: FigureOptions):
             meta.get("action_names"),
             bool(meta.get("discrete", True)),
             visits,
-            title(data.env(slug), what),
+            textwrap.fill(title(data.env(slug), what), TITLE_WRAP),
             ids,
         )
     if fig is None:
