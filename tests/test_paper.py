@@ -741,3 +741,16 @@ def test_the_machines_are_those_of_the_reported_runs_only(summary_csv, tmp_path)
     grown = frame.iloc[[0]].assign(experiment="cp_growth", role="growth", path=str(variant))
     m = macros.compute_numbers(pd.concat([frame, grown], ignore_index=True), software=SOFTWARE, facts=FACTS, reps=20)
     assert m["HardwareCpu"] == "AMD EPYC" and m["HardwareCores"] == "2"  # the growth variant's machine is not counted
+
+
+def test_the_hardcore_paragraph_prints_whenever_hardcore_ran():
+    """Each environment paragraph of the discussion has its own \\ifdefined guard: the hardcore
+    paragraph is never the \\else of Pendulum's."""
+    text = (PAPER_DIR / "thesis.tex").read_text()
+    discussion = text[text.index(r"\section{Discussion}") :]
+    for name in ("BipedalWalkerHardcoreVThree", "BipedalWalkerVThreeHardcore"):
+        call = discussion.index(rf"\HardcoreParagraph{{{name}}}")
+        guard = discussion.rindex(r"\ifdefined", 0, call)
+        assert discussion[guard:call].strip() == rf"\ifdefined\Comparison{name}"
+    assert r"\else" not in discussion[: discussion.index(r"\bibliographystyle")]
+    assert r"TreesBelowBaselines#1" in text  # the paragraph states the evidence against the hypothesis
