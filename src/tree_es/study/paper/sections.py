@@ -32,10 +32,10 @@ ROLLOUT_CAPTION = (
 )
 
 ACROSS_TEXT = (
-    "The tables and figures of this section span the environments: the exact tests of every "
-    "tree variant against every baseline with Holm's correction over all of them, the test "
-    "scores normalized per environment and pooled per model, how often the trees grew, and "
-    "what the models do on their test episodes. The discussion below reads them."
+    "The tables and figures of this section span the environments: the pre-registered primary "
+    "comparisons, the probability of improvement of every tree variant over every baseline "
+    "(exploratory), the test scores pooled on fixed anchors, how often the trees grew, and what the "
+    "models do on their test episodes. The discussion below reads them."
 )
 """The prose of the section "Across environments", before its tables and figures."""
 
