@@ -124,7 +124,7 @@ def test_tables_leave_growth_rows_to_the_growth_comparison(results, tmp_path):
     assert "tree/linear & 2 & 0/2 & 410.0" in (tmp_path / "results_CartPole-v1.tex").read_text()
     text = (tmp_path / "growth_CartPole-v1.tex").read_text()
     assert (
-        r"tl\_thesis & random from depth 0, on validation stagnation, patience 20, cold restart, at most 15 "
+        r"tl\_\allowbreak{}thesis & random from depth 0, on validation stagnation, patience 20, cold restart, at most 15 "
         r"nodes & 2 & 2.0 (2--2) & 3 & 500.0 [500.0, 500.0] & 380 \\"  # 300 training + 80 validation steps
     ) in text
     assert r"tl (main) & random from depth 1" in text
@@ -153,7 +153,7 @@ def test_growth_comparison_terms_are_said_as_they_are(results):
     assert growth.equal_terms(growth.comparison_runs(bigger, "CartPole-v1")) == (False, True)
     tex = tables.growth_latex(bigger, pd.DataFrame(columns=["slug", "experiment", "seed"]), "CartPole-v1", reps=20)
     assert "growth comparison on the same seeds, at different budgets." in tex and "equal budgets" not in tex
-    assert r"tl\_thesis (the runs of tl)" in tex
+    assert r"tl\_\allowbreak{}thesis (the runs of tl)" in tex
     m = numbers.compute_numbers(same, hardware={}, software={}, reps=20)
     assert m["GrowthTermsCartPoleVOne"].startswith("at the same budget and on the same seeds (")
     assert m["GrowthRepeatsCartPoleVOne"] == (

@@ -524,6 +524,11 @@ def growth_counts_latex(summary: pd.DataFrame, missing: pd.DataFrame) -> str:
     return "\n".join(lines + _notes([missing_text(main_runs(missing), tex=True)])) + "\n"
 
 
+def _breakable(name: str) -> str:
+    """An experiment name escaped, breakable after each underscore (a narrow column wraps it)."""
+    return tex_escape(name).replace(r"\_", r"\_\allowbreak{}")
+
+
 def growth_latex(
     summary: pd.DataFrame, missing: pd.DataFrame, slug: str, reps: int = 2000, alpha: float = 0.05, seed: int = 0
 ) -> str:
@@ -533,9 +538,9 @@ def growth_latex(
     env = env_display(rows["env"].iloc[0], rows["env_kwargs"].iloc[0]) if len(rows) else slug
     block = []
     for r in numbers.itertuples():
-        name = tex_escape(r.experiment) + (" (main)" if r.role == "model" else "")
+        name = _breakable(r.experiment) + (" (main)" if r.role == "model" else "")
         if r.same_as:
-            name += f" (the runs of {tex_escape(r.same_as)})"
+            name += f" (the runs of {_breakable(r.same_as)})"
         block.append(
             [
                 name,
