@@ -156,12 +156,14 @@ def test_readout_writes_the_shown_trees_rules_and_its_animation(trained_run, tmp
         tmp_path / "summary.csv", "CartPole-v1", trained_run, tmp_path / "rules.tex", n_episodes=2
     ).read_text()
     rules = interpret.rules_of_run(trained_run / "cp_tree" / "seed0")
-    body = tex.split(r"\midrule", 1)[1].split(r"\bottomrule", 1)[0].strip().splitlines()
-    assert len(body) == len(rules)  # one row per leaf used, none cut off
-    for line, r in zip(body, rules.itertuples()):
+    body = tex.split(r"\endlastfoot", 1)[1].split(r"\end{longtable}", 1)[0].strip().splitlines()
+    # a leaf's first row carries its number and share; further rows continue its conditions and actions
+    heads = [line for line in body if not line.startswith(" &") and not line.startswith("&")]
+    assert len(heads) == len(rules)  # one leaf per leaf used, none cut off
+    for line, r in zip(heads, rules.itertuples()):
         cells = [c.strip() for c in line.removesuffix(r"\\").split("&")]
         assert cells[0] == str(r.leaf) and cells[3] == f"{100 * r.share:.1f}\\%"
-        assert "..." not in line
+    assert not any("..." in line for line in body)
     assert r"\label{tab:rules-CartPole-v1}" in tex and "cp\\_tree seed 0" in tex
     made = readout.animate_shown(tmp_path / "summary.csv", "CartPole-v1", trained_run, tmp_path / "a.gif", max_frames=4)
     assert (tmp_path / "a.gif").stat().st_size > 0 and 2 <= len(made.steps) <= 4

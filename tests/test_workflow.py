@@ -84,7 +84,7 @@ def test_adding_a_row_schedules_only_its_runs(tmp_path):
     assert train_jobs(out) == {("cartpole_new", 100), ("cartpole_new", 101)}
     counts = job_counts(out)
     assert counts["train"] == 2 and counts["aggregate"] == 1 and counts["tables_results"] == 1
-    assert {r for r in counts if r.startswith("figure_")} >= {"figure_curves", "figure_scores", "figure_solved"}
+    assert {r for r in counts if r.startswith("figure_")} >= {"figure_curves", "figure_scores", "figure_across"}
 
 
 def test_the_switch_table_is_one_of_the_chapters_tables(tmp_path):
