@@ -205,14 +205,15 @@ def test_learning_curves_against_wall_time_are_a_registered_figure(results):
     runs = figures.EnvRuns(trees=True, baselines=True, sweep=False)
     assert "curves_wall_CartPole-v1" in figures.figure_stems({"CartPole-v1": runs})
     stopped = "carried forward flat at its last value"
-    assert stopped in kind.caption and stopped in figures.FIGURES["curves"].caption and stopped in kind.report
-    # the tree-size figures carry their medians forward too, and say so in the same words
-    sentence = next(s + "." for s in figures.FIGURES["curves"].caption.split(". ") if stopped in s)
+    # the shared explanation is said once, before the results; the captions stay short
+    sentence = next(s + "." for s in figures.registry.CONVENTIONS.split(". ") if stopped in s)
     assert sentence == (
         "A run that stopped before the longest one (solved, or out of budget) is carried forward flat at its last value."
     )
     for name in ("curves", "curves_wall", "growth", "growthrules"):
-        assert sentence in figures.FIGURES[name].caption and sentence in figures.FIGURES[name].report, name
+        assert sentence not in figures.FIGURES[name].caption and sentence in figures.FIGURES[name].report, name
+    assert max(len(k.caption) for k in figures.FIGURES.values()) < 320
+    assert not any("max_nodes" in k.caption or "max_nodes" in k.report for k in figures.FIGURES.values())
     data = FigureData.read(results / "summary.csv", results / "missing.csv", results / "curves.csv")
     with style.use():
         fig = learning_curves_wall(data, "CartPole-v1", FigureOptions(grid_points=20, reps=50))
@@ -292,14 +293,23 @@ def test_growth_comparison_tells_overlapping_medians_apart(tmp_path):
     medians = {ln.get_gid(): ln for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("median:")}
     assert list(medians) == ["median:tl", "median:g1", "median:g2", "median:g3"]
     looks = [(ln.get_color(), ln.get_linestyle(), ln.get_marker(), ln.get_markevery()) for ln in medians.values()]
+    # every row is a tree/linear variant: its colour, as in every other figure; told apart by style
+    green = style.color("tree/linear")
     assert looks == [
-        (style.OKABE_ITO["blue"], "-", "o", (0.0, 0.12)),
-        (style.OKABE_ITO["orange"], "--", "s", (0.06, 0.12)),
-        (style.OKABE_ITO["bluish green"], "-.", "^", (0.03, 0.12)),
-        (style.OKABE_ITO["reddish purple"], ":", "D", (0.09, 0.12)),
+        (green, "-", "o", (0.0, 0.12)),
+        (green, "--", "s", (0.06, 0.12)),
+        (green, "-.", "^", (0.03, 0.12)),
+        (green, ":", "D", (0.09, 0.12)),
     ]
     for ln in medians.values():  # all at 1 node over the whole grid, g1 carried past its end
         assert ln.get_ydata().tolist() == [1.0] * 20
+    # legends name the growth rule in words, never the experiment's code name; the real node limit
+    names = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert names[0] == "grows from depth 1 on validation stalls (50 gen.), cold restarts (main), median"
+    assert not any(n.split(" ")[0] in ("tl", "g1", "g2", "g3") for n in names)
+    assert [ln.get_gid() for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("node-limit")] == [
+        "node-limit:15"
+    ]
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -359,6 +369,28 @@ def test_tree_diagram_boxes_never_overlap(depth, leaf):
     plt.close(fig)
 
 
+def test_a_tree_too_big_for_its_rules_is_drawn_numbered_and_legible_at_print_size():
+    import matplotlib.pyplot as plt
+
+    from tree_es.study.figures.tree import MIN_PRINT_FONT, print_font
+    from tree_es.tree import Tree
+
+    # a walker-sized tree: 24 inputs, 4 actions, linear leaves, depth 3 (15 nodes)
+    names, actions = [f"x{i}" for i in range(24)], ["hip1", "knee1", "hip2", "knee2"]
+    tree = Tree.complete(3, 24, 4, "linear", np.random.default_rng(0), init_scale=3.0)
+    with style.use():
+        fig = tree_diagram(tree, names, actions, False, list(range(1, 16)), "walker", ids=list(range(100, 115)))
+    assert print_font(fig) >= MIN_PRINT_FONT
+    labels = [t.get_text() for t in fig.axes[0].texts if t.get_gid() == "tree-node"]
+    assert labels[:2] == ["split 100", "split 101"] and labels[3] == "leaf 103"
+    plt.close(fig)
+    small = Tree.complete(1, 8, 4, "constant", np.random.default_rng(0), init_scale=3.0)
+    with style.use():
+        fig = tree_diagram(small, LANDER_FEATURES, LANDER_ACTIONS, True, None, "lander")
+    assert print_font(fig) >= MIN_PRINT_FONT and "split" not in fig.axes[0].texts[0].get_text()
+    plt.close(fig)
+
+
 def test_tied_scores_pick_one_run_in_figure_text_and_rollout(tmp_path):
     """CartPole's capped 500s tie often: the tree figure, the chapter's macros and the rollout
     all take tree_es.study.aggregate.best_run's choice (first experiment of the table among
@@ -411,6 +443,7 @@ def test_compare_prints_the_table_and_draws_curves_and_scores_of_any_run_folders
 
 def test_across_figure_draws_one_profile_and_one_iqm_point_per_label(results):
     data = FigureData.read(results / "summary.csv", results / "missing.csv")
+    data.anchors = {"CartPole-v1": 425.0}  # random 425 .. threshold 475: 450 is 0.5, 475 is 1
     with style.use():
         fig = figures.draw("across", data, None, FigureOptions(reps=30))
     left, right = fig.axes
@@ -418,9 +451,19 @@ def test_across_figure_draws_one_profile_and_one_iqm_point_per_label(results):
     profiles = [ln for ln in right.get_lines() if (ln.get_gid() or "").startswith("profile:")]
     assert [ln.get_label() for ln in profiles] == ["tree/linear", "mlp"]
     assert [ln.get_color() for ln in profiles] == [style.color("tree/linear"), style.color("mlp")]
-    # each label has a run at 450 (the env's worst: 0) and one at 475 (the threshold: 1): at tau = 0 one of two is above
+    # each label has a run at 450 (0.5) and one at 475 (1): at tau = 0 both are above the random policy
     mlp = profiles[1]
-    assert mlp.get_ydata()[0] == 0.5 and mlp.get_linestyle() == "--"
+    assert mlp.get_ydata()[0] == 1.0 and mlp.get_linestyle() == "--"
+    # the legend sits outside the axes, clear of the data
+    assert right.get_legend().get_bbox_to_anchor().x0 >= right.get_window_extent().x1 - 1
+
+
+def test_across_figure_leaves_out_the_sanity_checks(results):
+    data = FigureData.read(results / "summary.csv", results / "missing.csv")
+    data.anchors = {"CartPole-v1": 425.0}
+    with style.use():
+        fig = figures.draw("across", data, None, FigureOptions(reps=30, sanity_checks=("CartPole-v1",)))
+    assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == []
 
 
 def test_score_boxes_show_one_point_per_run_and_the_iqm(results):
@@ -440,17 +483,49 @@ def test_the_tree_figure_names_a_single_leaf_as_such():
     assert [node_count(n) for n in (1, 3, 15)] == ["1 node: a single leaf, no split", "3 nodes", "15 nodes"]
 
 
-def test_a_long_legend_goes_under_the_panels_and_a_short_one_stays_inside():
+def test_the_legend_goes_under_the_panels_clear_of_the_data():
     import matplotlib.pyplot as plt
 
-    from tree_es.study.figures.common import LEGEND_INSIDE, legend
+    from tree_es.study.figures.common import legend
 
-    for n, inside in ((LEGEND_INSIDE, True), (LEGEND_INSIDE + 1, False)):
+    for n in (1, 7):
         fig, ax = plt.subplots()
         for i in range(n):
             ax.plot([0, 1], [i, i], label=f"variant {i}")
         legend(fig, ax)
-        assert (ax.get_legend() is not None) == inside and bool(fig.legends) != inside
-        shown = (ax.get_legend() or fig.legends[0]).get_texts()
-        assert [t.get_text() for t in shown] == [f"variant {i}" for i in range(n)]
+        assert ax.get_legend() is None and len(fig.legends) == 1
+        assert [t.get_text() for t in fig.legends[0].get_texts()] == [f"variant {i}" for i in range(n)]
         plt.close(fig)
+
+
+def test_a_threshold_far_from_the_data_is_named_and_the_axis_fits_the_data():
+    import matplotlib.pyplot as plt
+
+    from tree_es.study.figures.common import threshold
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [-100.0, -10.0])  # hardcore walker runs against a threshold of 300
+    threshold(ax, 300.0)
+    fig.canvas.draw()
+    assert ax.get_ylim()[1] < 100
+    assert [t.get_text() for t in ax.texts] == ["solve threshold 300 (above the axis)"]
+    near, ax2 = plt.subplots()
+    ax2.plot([0, 1], [100.0, 280.0])
+    threshold(ax2, 300.0)
+    assert [ln.get_label() for ln in ax2.get_lines()][-1] == "solve threshold" and not ax2.texts
+    plt.close(fig)
+    plt.close(near)
+
+
+def test_boxes_need_five_runs_and_zero_width_intervals_still_show(results):
+    from tree_es.study.figures.scores import MIN_BOX, POI_MIN_WIDTH
+
+    data = FigureData.read(results / "summary.csv", results / "missing.csv")
+    with style.use():
+        fig = figures.draw("scores", data, "CartPole-v1", FigureOptions())
+    assert MIN_BOX == 5 and not fig.axes[0].patches  # 2 runs per label: points, no box
+    with style.use():
+        fig = figures.draw("poi", data, "CartPole-v1", FigureOptions(reps=30))
+    bars = [c for c in fig.axes[0].collections if c.get_segments()]
+    widths = [abs(seg[1][0] - seg[0][0]) for c in bars for seg in c.get_segments() if seg[0][1] == seg[1][1]]
+    assert widths and min(widths) >= POI_MIN_WIDTH - 1e-9

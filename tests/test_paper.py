@@ -11,9 +11,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tree_es.study import latex
+from tree_es.study import latex, primary
 from tree_es.study.paper import build, data, prose, sections
 from tree_es.study.paper import numbers as macros
+from tree_es.study.significance import Verdict
 
 PAPER_DIR = Path(__file__).resolve().parents[1] / "paper"
 HARDWARE = {"cores": "2", "cpu": "Test CPU @ 1.00GHz", "memory_gib": "24", "os": "Linux 6.1"}
@@ -145,18 +146,32 @@ def test_formats():
     assert latex.tex_escape("a_b & 50%") == r"a\_b \& 50\%"
 
 
+def test_one_phrase_per_verdict_kind_and_per_effect():
+    assert set(prose.VERDICT_PHRASES) == set(Verdict)
+    assert len(set(prose.VERDICT_PHRASES.values())) == len(Verdict)
+    assert set(prose.EFFECT_PHRASES) == set(prose.Effect)
+    assert len(set(prose.EFFECT_PHRASES.values())) == len(prose.Effect)
+
+
 @pytest.mark.parametrize(
-    "word, key",
+    "poi, lo, hi, kind",
     [
-        ("supports", "better"),
-        ("contradicts", "worse"),
-        ("undecided", "tie"),
-        ("cannot be decided with these seeds", "undecidable"),
-        (None, "none"),
+        (1.0, 1.0, 1.0, prose.Effect.ABOVE_ALL),
+        (0.0, 0.0, 0.0, prose.Effect.BELOW_ALL),
+        (0.8, 0.6, 1.0, prose.Effect.ABOVE),
+        (0.2, 0.0, 0.4, prose.Effect.BELOW),
+        (0.6, 0.2, 0.9, prose.Effect.OVERLAP),
+        (math.nan, math.nan, math.nan, prose.Effect.NONE),
     ],
 )
-def test_verdict_from_the_corrected_test(word, key):
-    assert prose.verdict(word) == key
+def test_effects_follow_the_probability_of_improvement(poi, lo, hi, kind):
+    assert prose.effect(poi, lo, hi) is kind
+
+
+def test_a_probability_of_improvement_of_one_never_reads_as_a_tie():
+    phrase = prose.EFFECT_PHRASES[prose.effect(1.0, 1.0, 1.0)]
+    assert phrase == "all scored above every run of"
+    assert "told apart" not in " ".join([*prose.EFFECT_PHRASES.values(), *prose.VERDICT_PHRASES.values()])
 
 
 # -- exact macro values --------------------------------------------------------------------
@@ -170,7 +185,7 @@ def test_global_macros(numbers):
     assert numbers["NumSolved"] == "4"
     # 9 CartPole runs of 600 s and 4 Pendulum runs of 900 s: 9000 s; two workers each.
     assert numbers["TotalRunHours"] == "2.5"
-    assert numbers["TotalCpuHours"] == "5.0"
+    assert numbers["TotalWorkerHours"] == "5.0"
     # 13 runs of 100 000 + seed training steps (seeds sum to 11) and 20 000 validation steps each
     assert numbers["TotalTrainEnvSteps"] == "1.30 million" and numbers["TotalValEnvSteps"] == r"260\,000"
     assert numbers["TotalEnvSteps"] == "1.56 million"  # training + validation
@@ -181,7 +196,12 @@ def test_global_macros(numbers):
     assert numbers["CfgPopsize"] == "8"
     assert numbers["CfgMaxEnvSteps"] == "1.00 million"
     assert numbers["CfgGrowth"] == "random"  # over tree runs only: the baselines never grow
-    assert numbers["TotalCpuTime"] == "5.0 hours"
+    assert numbers["TotalWorkerTime"] == "5.0 hours"
+    assert numbers["TimeSpent"] == (
+        "2.5 hours of wall time summed over runs (a median of 10.0 minutes per run, the longest 15.0 minutes), "
+        "or 5.0 hours of worker time (each run's wall time times its workers)"
+    )
+    assert numbers["SeedsByRow"] == r"0--2 on \texttt{CartPole-v1}; 0 and 1 on \texttt{Pendulum-v1}"
     assert numbers["MedianRunTime"] == "10.0 minutes"
     assert numbers["ConfidencePct"] == r"95\%"
     assert numbers["EnvList"] == r"\texttt{CartPole-v1} and \texttt{Pendulum-v1}"
@@ -210,53 +230,68 @@ def test_env_and_label_macros(numbers):
     assert numbers["ActionSpacePendulumVOne"] == "continuous"
 
 
-def test_verdict_macros(numbers):
-    # Every tree/linear run beats every mlp run: P = 1 in every bootstrap sample; but with 3
-    # vs 3 seeds the exact two-sided test can give p = 2/20 = 0.1 at best, and 0.3 after
-    # Holm's correction over the 3 comparisons: the seeds cannot decide, and the words say so.
+def test_effect_macros(numbers):
+    # Every tree/linear run beats every mlp run: P = 1, and the words say so; no test, no verdict
     assert numbers["PoiCartPoleVOneTreeLinearVsMlp"] == "1.00"
-    assert numbers["TestPCartPoleVOneTreeLinearVsMlp"] == "0.1"
-    assert numbers["TestPHolmCartPoleVOneTreeLinearVsMlp"] == "0.3"
-    assert numbers["TreeVsMlpPHolmCartPoleVOne"] == "0.3"
-    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == prose.VERDICTS["undecidable"]
-    assert numbers["TreeVsLinearVerdictCartPoleVOne"] == "could not be compared with"
-    assert numbers["TreeVsLinearVerdictPendulumVOne"] == prose.VERDICTS["undecidable"]  # 2 vs 2: p >= 1/3
-    assert numbers["TreeVsMlpVerdictPendulumVOne"] == "could not be compared with"
-    assert numbers["HypothesisReadingPendulumVOne"] == prose.READINGS["open"]
-    assert numbers["NumEnvsTreeBeatsMlp"] == "0" and numbers["NumEnvsTreeUndecidableMlp"] == "1"
-    assert numbers["NumEnvsTreeTiesLinear"] == "1" and numbers["NumComparisons"] == "3"
-    assert numbers["HypothesisVerdict"].startswith("the data neither support nor contradict the hypothesis")
-    assert "3 of them could not have reached significance at 0.05" in numbers["SeedsReading"]
-    assert numbers["NumEnvsWithMlp"] == "1"
+    assert numbers["EffectCartPoleVOneTreeLinearVsMlp"] == "all scored above every run of"
+    assert numbers["TreeVsMlpEffectCartPoleVOne"] == "all scored above every run of"
+    assert numbers["TreeVsLinearEffectCartPoleVOne"] == prose.EFFECT_PHRASES[prose.Effect.NONE]
+    assert not [k for k in numbers if k.startswith(("TestP", "Verdict")) or "PHolm" in k]
+    assert numbers["HypothesisReadingPendulumVOne"] == prose.READINGS["support"]
+    assert numbers["NumEnvsWithMlp"] == "1" and numbers["NumEnvsWithLinear"] == "1"
     assert numbers["ComparisonPendulumVOne"] == (
-        r"the best tree variant, \textsf{tree/linear}, could not, with these seeds, be told apart from the "
-        r"linear policy (probability of improvement 1.00, 95\% CI 1.00 to 1.00; exact permutation test, "
-        r"Holm-corrected \(p = 0.333\))"
+        r"the runs of the best tree variant, \textsf{tree/linear}, all scored above every run of the "
+        r"linear policy (probability of improvement 1.00, 95\% CI 1.00 to 1.00)"
     )
     assert numbers["MissingBaselinesPendulumVOne"] == "No run of the MLP was made on this environment."
     assert numbers["MissingBaselinesCartPoleVOne"] == "No run of the linear policy was made on this environment."
     assert numbers["IqmComparisonPendulumVOne"] == (
         r"the best tree variant reached \ensuremath{-}155.0 and the linear policy \ensuremath{-}1250.0"
     )
+    assert numbers["ExploratoryReading"] == (
+        "In the exploratory comparisons, against the linear policy, on 1 environment, the best tree's runs "
+        "lay above its runs on 1, overlapped with them on 0 and lay below them on 0; against the MLP, on 1 "
+        "environment, the best tree's runs lay above its runs on 1, overlapped with them on 0 and lay below "
+        "them on 0."
+    )
 
 
-def test_sanity_checks_keep_their_verdicts_but_leave_the_counts(summary_csv):
+def test_an_unregistered_family_prints_no_verdict(numbers):
+    assert numbers["NumPrimary"] == "0"
+    assert numbers["PrimaryReading"].startswith("The primary family of comparisons is not yet registered")
+    assert "prints no verdict" in numbers["PrimaryReading"]
+    assert numbers["HypothesisVerdict"] == (
+        "the chapter does not judge the hypothesis until its primary comparisons are registered"
+    )
+
+
+def test_trees_below_every_baseline_run_are_named_as_evidence_against(summary_csv):
     frame = pd.read_csv(summary_csv)
-    numbers = macros.compute_numbers(
-        _six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50, sanity_checks=["CartPole-v1"]
+    frame.loc[frame["label"] == "mlp", "test_mean"] = [900.0, 950.0, 990.0]
+    numbers = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50)
+    assert numbers["TreesBelowBaselinesCartPoleVOne"] == (
+        r"Every run of \textsf{tree/linear} and \textsf{tree/perceptron} scored below every run of the MLP "
+        "(probability of improvement 0.00): on this environment these trees are evidence against the "
+        "hypothesis, not for it."
     )
-    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == "outperformed"  # the section's verdict stays
-    # only Pendulum counts: it has no mlp runs, and its linear comparison is undecidable
-    assert numbers["NumEnvsWithMlp"] == "0" and numbers["NumEnvsTreeBeatsMlp"] == "0"
-    assert numbers["NumEnvsWithLinear"] == "1" and numbers["NumEnvsTreeUndecidableLinear"] == "1"
-    assert numbers["HypothesisVerdict"].startswith("the data neither support nor contradict the hypothesis")
+    assert numbers["TreesBelowBaselinesPendulumVOne"] == ""
+    assert numbers["HypothesisReadingCartPoleVOne"] == prose.READINGS["against"]
+
+
+def test_sanity_checks_leave_the_exploratory_counts(summary_csv):
+    frame = pd.read_csv(summary_csv)
+    numbers = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50, sanity_checks=["CartPole-v1"])
+    # every environment with MLP runs is counted as such, sanity check or not
+    assert numbers["NumEnvsWithMlp"] == "1"
+    assert numbers["ExploratoryReading"] == (
+        "In the exploratory comparisons (1 sanity-check environment left out), against the linear policy, "
+        "on 1 environment, the best tree's runs lay above its runs on 1, overlapped with them on 0 and lay "
+        "below them on 0."
+    )
     assert numbers["SanityChecksReading"] == (
-        r"\texttt{CartPole-v1} is a sanity check of the pipeline (Section~\ref{sec:setup}): its verdicts "
-        "stand in the tables, but they are left out of these counts and of the reading of the hypothesis."
+        r"\texttt{CartPole-v1} is a sanity check of the pipeline (Section~\ref{sec:setup}): its results "
+        "stand in the tables, but they are left out of these counts and of the across-environment aggregate."
     )
-    counted = macros.compute_numbers(_six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
-    assert counted["NumEnvsTreeBeatsMlp"] == "1" and counted["SanityChecksReading"] == ""
-    assert counted["HypothesisVerdict"].startswith("the data support the hypothesis on 1 of the 2")
 
 
 def test_perceptron_equals_linear_on_discrete(numbers):
@@ -283,16 +318,27 @@ def test_trees_that_never_split_are_counted_and_named(summary_csv):
     assert numbers["SingleLeafPendulumVOneTreeLinear"] == "1"
     assert numbers["SingleLeafCartPoleVOneTreeLinear"] == "0"
     assert numbers["SingleLeafReading"] == (
-        r"Of the 8 final trees, 1 is a single leaf that never split (1 of 2 on \texttt{Pendulum-v1}); "
-        "such a tree is its leaf's model alone, a constant, linear or perceptron policy, so on those "
+        r"Of the 8 final trees, 1 is a single leaf (1 of 2 on \texttt{Pendulum-v1}); these trees never grew. "
+        "Such a tree is its leaf's model alone, a constant, linear or perceptron policy, so on those "
         "seeds a tree variant's score is evidence about its leaf model and not about splitting."
     )
     group = data.load_summary(frame)
     pendulum = group[(group["env"] == "Pendulum-v1") & (group["label"] == "tree/linear")]
     cart = group[(group["env"] == "CartPole-v1") & (group["label"] == "tree/linear")]
     assert prose.label_sentence("P", "tree/linear", pendulum, False).endswith(
-        r"; \SingleLeafPTreeLinear of its \RunsPTreeLinear runs ended as a single leaf, with no split."
+        r"; the final model of \SingleLeafPTreeLinear of its \RunsPTreeLinear runs is a single leaf, "
+        "a tree that never grew."
     )
+    # a run that grew 7 times but kept its generation-1 one-leaf incumbent did split, and is said so
+    frame.loc[(frame["experiment"] == "pd_tree") & (frame["seed"] == 1), "growths"] = 7
+    grown = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50)
+    assert "never grew" not in grown["SingleLeafReading"]
+    assert "the tree grew, but no grown tree beat the one-leaf incumbent" in grown["SingleLeafReading"]
+    pendulum = data.load_summary(frame)
+    pendulum = pendulum[(pendulum["env"] == "Pendulum-v1") & (pendulum["label"] == "tree/linear")]
+    text = prose.label_sentence("P", "tree/linear", pendulum, False)
+    assert text.endswith("is a single leaf, kept because no grown tree beat it on the validation episodes.")
+    assert "no split" not in text
     assert "SingleLeaf" not in prose.label_sentence("C", "tree/linear", cart, True)
 
 
@@ -305,19 +351,35 @@ def _six_seeds(frame: pd.DataFrame, mlp: list[float]) -> pd.DataFrame:
     return out
 
 
-def test_verdicts_follow_the_corrected_test_when_the_seeds_can_decide(summary_csv):
+def _family(**kw) -> primary.Family:
+    row = {
+        "name": "cartpole",
+        "registered": True,
+        "env": "CartPole-v1",
+        "tree": "cp_tree",
+        "baseline": "cp_mlp",
+        "statistic": "mean",
+        "alternative": "two-sided",
+        "reason": "either direction would be a finding",
+        "seeds": 6,
+    }
+    return primary.parse_family({"comparisons": [{**row, **kw}, {"name": "walker"}]})
+
+
+def test_verdicts_come_from_the_registered_family_only(summary_csv):
     frame = pd.read_csv(summary_csv)
-    # 6 vs 6: the smallest two-sided p is 2/924, below 0.05 after Holm over 3 comparisons
-    numbers = macros.compute_numbers(_six_seeds(frame, [100.0, 200.0, 150.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
-    assert numbers["TreeVsMlpVerdictCartPoleVOne"] == "outperformed"
-    assert numbers["HypothesisReadingCartPoleVOne"] == prose.READINGS["support"]
-    flipped = macros.compute_numbers(_six_seeds(frame, [900.0, 950.0, 990.0] * 2), HARDWARE, SOFTWARE, FACTS, reps=50)
-    assert flipped["TreeVsMlpVerdictCartPoleVOne"] == "was outperformed by"
-    assert flipped["HypothesisReadingCartPoleVOne"] == prose.READINGS["against"]
-    close = macros.compute_numbers(
-        _six_seeds(frame, [490.0, 300.0, 480.0, 320.0, 470.0, 495.0]), HARDWARE, SOFTWARE, FACTS, reps=50
+    # 6 vs 6: the smallest two-sided p is 2/924; one registered comparison, so Holm changes nothing
+    six = _six_seeds(frame, [100.0, 200.0, 150.0] * 2)
+    numbers = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
+    assert numbers["NumPrimary"] == "1" and numbers["NumPrimaryListed"] == "2"
+    assert numbers["PrimaryReading"] == (
+        r"The one pre-registered primary comparison, tested at level 0.05 (Table~\ref{tab:primary}), "
+        "supports the hypothesis."
     )
-    assert close["TreeVsMlpVerdictCartPoleVOne"] == prose.VERDICTS["tie"]  # could be decided, but is not
+    assert numbers["HypothesisVerdict"] == "the primary comparisons support the hypothesis on every task they test"
+    flipped = _six_seeds(frame, [900.0, 950.0, 990.0] * 2)
+    against = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
+    assert against["HypothesisVerdict"] == "the primary comparisons contradict the hypothesis on every task they test"
 
 
 def test_macro_names_are_letters_and_unique(numbers, tmp_path):
@@ -419,6 +481,10 @@ def test_thesis_builds_from_a_tiny_result_set(summary_csv, tmp_path):
         table.parent.mkdir(parents=True, exist_ok=True)
         label = labels.get(table.stem, f"tab:{table.stem}")
         table.write_text(f"\\caption{{{latex.tex_escape(table.stem)}}}\\label{{{label}}}\n{tabular}")
+    # the hyperparameters are a longtable, input outside any float
+    (base / "tables" / "hyperparameters.tex").write_text(
+        "\\begin{longtable}{ll}\\caption{hyperparameters}\\label{tab:hyperparameters}\\\\ a & b\\end{longtable}\n"
+    )
     generated = base / "generated"
     macros.write_numbers(summary_csv, generated / "numbers.tex", HARDWARE, SOFTWARE, reps=200, facts=FACTS)
     sections.write_setup(summary_csv, generated / "setup_envs.tex", facts=FACTS)
@@ -481,14 +547,14 @@ def test_thesis_builds_for_the_thesis_environments(tmp_path):
     }
     table = base / "tables" / "hyperparameters.tex"
     table.parent.mkdir(parents=True)
-    table.write_text("\\caption{H}\\label{tab:hyperparameters}\\begin{tabular}{l}x\\end{tabular}\n")
+    table.write_text("\\begin{longtable}{l}\\caption{H}\\label{tab:hyperparameters}\\\\ x\\end{longtable}\n")
     generated = base / "generated"
     numbers = macros.write_numbers(summary, generated / "numbers.tex", HARDWARE, SOFTWARE, reps=200, facts=facts)
     sections.write_setup(summary, generated / "setup_envs.tex", facts=facts)
     sections.write_sections(summary, generated / "results_sections.tex", [], [table], base, facts=facts)
     assert "ComparisonBipedalWalkerVThreeHardcore" in numbers
     text = (generated / "results_sections.tex").read_text()
-    assert r"(pooled over 2 experiments that vary \texttt{init\_depth})" in text
+    assert "(pooled over 2 experiments that vary the initial depth)" in text
     build.build_pdf(base / "thesis.tex", base / "thesis.pdf", tmp_path / "latexmk.log")
     log = (base / "build" / "thesis.log").read_text()
     assert "Undefined control sequence" not in log
@@ -530,9 +596,9 @@ def hand_curves() -> pd.DataFrame:
 
 RISING_SENTENCE = (
     r"At the end of the budget, the validation curve of \textsf{tree/linear} was still rising (IQM +200.0 "
-    r"over the last fifth of the environment steps, after +200.0 over the fifth before), and that of "
-    r"\textsf{linear} had flattened (IQM 0.0 over the last fifth of the environment steps); a larger "
-    r"budget might still raise the scores of \textsf{tree/linear}."
+    r"in return over the last fifth of the 120\,001 environment steps, after +200.0 over the fifth before), "
+    r"and that of \textsf{linear} had flattened (IQM 0.0 in return over the last fifth of the 120\,001 "
+    r"environment steps); a larger budget might still raise the scores of \textsf{tree/linear}."
 )
 
 
@@ -556,18 +622,33 @@ def test_the_chapter_says_which_curves_were_still_rising(summary_csv, tmp_path):
     assert r"A run took a median of \MedianEnvStepsPendulumVOne{} environment steps, training and validation" in text
 
 
-def test_curves_at_end_words_follow_the_verdicts():
+def test_curves_at_end_words_follow_the_data():
     assert prose.curves_at_end([]) == ""
-    both = prose.curves_at_end([("tree/linear", "+12.5", "+20.0", True), ("mlp", "+3.0", "+4.0", True)])
+    both = prose.curves_at_end([("tree/linear", "+12.5", "+20.0", "rising"), ("mlp", "+3.0", "+4.0", "rising")])
     assert both == (
         r"At the end of the budget, the validation curves of \textsf{tree/linear} and \textsf{mlp} were still "
-        r"rising (IQM +12.5 and +3.0 over the last fifth of the environment steps, after +20.0 and +4.0 over "
-        r"the fifth before); a larger budget might still raise their scores."
+        r"rising (IQM +12.5 and +3.0 in return over the last fifth of the environment steps, after +20.0 and "
+        r"+4.0 over the fifth before); a larger budget might still raise their scores."
     )
-    flat = prose.curves_at_end([("mlp", "0.0", "+1.0", False)])
+    flat = prose.curves_at_end([("mlp", "0.0", "+1.0", "flat")], "2.00 million")
     assert flat == (
-        r"At the end of the budget, the validation curve of \textsf{mlp} had flattened (IQM 0.0 over the last "
-        r"fifth of the environment steps)."
+        r"At the end of the budget, the validation curve of \textsf{mlp} had flattened (IQM 0.0 in return over "
+        r"the last fifth of the 2.00 million environment steps)."
+    )
+
+
+def test_a_curve_that_stopped_on_solving_is_never_still_rising(summary_csv, tmp_path):
+    # Acrobot's case: every run stopped on solving long before its budget ran out
+    frame = pd.read_csv(summary_csv).assign(stop_reason="max_env_steps")
+    frame.loc[frame["experiment"] == "pd_tree", "stop_reason"] = "solved"
+    curves_csv = tmp_path / "curves.csv"
+    hand_curves().to_csv(curves_csv, index=False)
+    m = macros.compute_numbers(frame, HARDWARE, SOFTWARE, FACTS, reps=50, curves=pd.read_csv(curves_csv))
+    assert m["CurveStatePendulumVOneTreeLinear"] == "stopped on solving"
+    assert "still rising" not in m["CurvesAtEndPendulumVOne"]
+    assert m["CurvesAtEndPendulumVOne"].endswith(
+        r"Every run of \textsf{tree/linear} stopped as soon as it solved the task, so its curve ends there and "
+        "says nothing about the rest of the budget."
     )
 
 
@@ -589,6 +670,28 @@ def test_every_macro_thesis_tex_uses_is_written(numbers):
     defined = set(re.findall(r"\\(?:newcommand|newsavebox|let)\{?\\([A-Za-z]+)", text))
     env_specific = {m for m in used if re.search(r"V(One|Two|Three|Four|Five)", m)}  # behind \ifdefined
     assert used - defined - env_specific - set(numbers) == set()
+
+
+def test_config_choices_are_said_in_words_with_no_empty_list():
+    frame = data.load_summary(hand_summary().assign(obs_scaling="running", stagnation="validation"))
+    assert macros.config_macros(frame)["ObsScaling"] == (
+        "Observations reach the models standardized by the running mean and standard deviation of the "
+        "training observations, folded into the saved weights."
+    )
+    frame.loc[frame["env"] == "Pendulum-v1", ["obs_scaling", "stagnation"]] = ["none", "train"]
+    m = macros.config_macros(frame)
+    assert m["ObsScaling"] == (
+        r"Observations reach the models standardized by the running mean and standard deviation of the "
+        r"training observations, folded into the saved weights on \texttt{CartPole-v1}; as the environment "
+        r"returns them, unscaled on \texttt{Pendulum-v1}."
+    )
+    assert m["StagnationSignal"] == (
+        r"the validation score on the fixed validation episodes (on \texttt{CartPole-v1}), or the best training "
+        r"score (on \texttt{Pendulum-v1})"
+    )
+    for text in m.values():
+        assert " , " not in text and "in ," not in text and "()" not in text
+        assert "stagnation =" not in text and "obs\\_scaling" not in text
 
 
 def test_popsize_zero_is_named_apart_from_the_numbers():
@@ -616,9 +719,39 @@ def test_the_setup_names_the_machines_the_runs_trained_on(tmp_path):
     hardware, software = runs_setup(pd.DataFrame({"path": paths}))
     assert hardware == {
         "cores": "8",
-        "cpu": "CPU A on 2 of 3 runs, and 1 other CPU model(s)",
+        "cpu": "CPU A on 2 of 3 runs; the others on CPU B (1)",
         "memory_gib": "32",
         "os": "Linux 6",
     }
     assert software["python"] == "3.11.7, 3.13.0" and software["cma"] == "4.6.0"
     assert runs_setup(pd.DataFrame({"path": [str(tmp_path / "nowhere")]})) is None
+
+
+def test_the_machines_are_those_of_the_reported_runs_only(summary_csv, tmp_path):
+    frame = pd.read_csv(summary_csv)
+    paths = []
+    for i in range(len(frame)):
+        folder = tmp_path / f"run{i}"
+        folder.mkdir()
+        (folder / "run.json").write_text(json.dumps({"machine": {"cpu": "AMD EPYC", "cores": 2}, "versions": {}}))
+        paths.append(str(folder))
+    frame["path"], frame["role"] = paths, "model"
+    variant = tmp_path / "variant"
+    variant.mkdir()
+    (variant / "run.json").write_text(json.dumps({"machine": {"cpu": "Other CPU", "cores": 8}, "versions": {}}))
+    grown = frame.iloc[[0]].assign(experiment="cp_growth", role="growth", path=str(variant))
+    m = macros.compute_numbers(pd.concat([frame, grown], ignore_index=True), software=SOFTWARE, facts=FACTS, reps=20)
+    assert m["HardwareCpu"] == "AMD EPYC" and m["HardwareCores"] == "2"  # the growth variant's machine is not counted
+
+
+def test_the_hardcore_paragraph_prints_whenever_hardcore_ran():
+    """Each environment paragraph of the discussion has its own \\ifdefined guard: the hardcore
+    paragraph is never the \\else of Pendulum's."""
+    text = (PAPER_DIR / "thesis.tex").read_text()
+    discussion = text[text.index(r"\section{Discussion}") :]
+    for name in ("BipedalWalkerHardcoreVThree", "BipedalWalkerVThreeHardcore"):
+        call = discussion.index(rf"\HardcoreParagraph{{{name}}}")
+        guard = discussion.rindex(r"\ifdefined", 0, call)
+        assert discussion[guard:call].strip() == rf"\ifdefined\Comparison{name}"
+    assert r"\else" not in discussion[: discussion.index(r"\bibliographystyle")]
+    assert r"TreesBelowBaselines#1" in text  # the paragraph states the evidence against the hypothesis

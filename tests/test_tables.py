@@ -181,12 +181,13 @@ def test_hyperparameter_table_lists_the_config_in_force():
     experiments = load_experiments(ROOT / "config" / "experiments.tsv", check_envs=False)
     tex = tables.hyperparameter_latex(experiments, "config/experiments.tsv")
     for e in experiments:
-        assert tables.tex_escape(e.name) + " & " in tex
-    assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps" in tex
+        assert " & " + tables.tex_escape(e.name) in tex or tables.tex_escape(e.name) + " & " in tex
+    assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps & " in tex
     assert r"\texttt{sigma0} = 0.5" in tex  # constant over the table: in the note
+    assert r"\begin{longtable}{@{}lrrrrrrr@{}}" in tex  # a column per experiment of the widest env (7)
     sweep = load_experiments(ROOT / "config" / "sweep.tsv", check_envs=False)
-    header = tables.hyperparameter_latex(sweep, "config/sweep.tsv").split(r"\midrule")[0]
-    assert "popsize" in header and "sigma0" in header and "patience" in header
+    rows = [r.split(" & ")[0] for r in tables.hyperparameter_latex(sweep, "config/sweep.tsv").splitlines()]
+    assert {"popsize", "sigma0", "patience"} <= set(rows)  # what varies: one row each
 
 
 def test_hyperparameter_zeros_are_named():
@@ -237,33 +238,61 @@ def test_missing_run_names_are_escaped_for_latex() -> None:
     assert missing_text(missing, "LunarLander-v3") == "Missing runs (not counted): lander_tree_linear/seed2."
 
 
-def test_significance_table_rows_are_the_exact_tests(results):
-    from tree_es.study import significance
+def test_primary_table_rows_are_the_registered_tests(results):
+    from tree_es.study import primary, significance
 
-    summary, missing = _frames(results)
-    tex = tables.significance_latex(summary, missing)
-    # CartPole: tree/linear (3 runs) against mlp (2 runs); the only comparison, so Holm = p
+    summary, _ = _frames(results)
+    family = primary.parse_family(
+        {
+            "comparisons": [
+                {
+                    "name": "cartpole",
+                    "registered": True,
+                    "env": "CartPole-v1",
+                    "tree": "tl",
+                    "baseline": "mlp",
+                    "statistic": "mean",
+                    "alternative": "two-sided",
+                    "reason": "either direction is a finding",
+                    "seeds": 3,
+                }
+            ]
+        }
+    )
+    tex = tables.primary_latex(summary, family)
+    # tree/linear (3 runs) against mlp (2 runs); the only registered comparison, so Holm = p
     test = significance.permutation_test(
         summary.loc[summary["label"] == "tree/linear", "test_mean"],
         summary.loc[summary["label"] == "mlp", "test_mean"],
         "two-sided",
     )
     row = _rows(tex)[0]
-    assert row[:4] == ["CartPole-v1", "tree/linear", "mlp", "3/2"]
-    assert row[6] == row[7] == f"{test.p:.3g}" and row[9] == "cannot be decided with these seeds"
-    assert r"\label{tab:significance}" in tex
+    assert row[:5] == ["CartPole-v1", "tl vs mlp", "mean", "two-sided", "3/2 (3)"]
+    assert row[6] == row[7] == f"{test.p:.3g}"
+    assert row[8] == "0.1 / 0.1" and row[9] == "unreachable"  # 3 vs 2 two-sided: at best 1/10
+    assert r"\label{tab:primary}" in tex
 
 
-def test_aggregate_table_pools_normalized_scores(results):
+def test_primary_table_says_when_nothing_is_registered(results):
+    from tree_es.study import primary
+
+    summary, _ = _frames(results)
+    tex = tables.primary_latex(summary, primary.load_family(ROOT / "config" / "primary.yaml"))
+    assert "The primary family is not yet registered" in tex and "lists 4 comparisons, none fixed" in tex
+    assert r"\begin{tabular}" not in tex and r"\label{tab:primary}" in tex
+
+
+def test_aggregate_table_pools_scores_on_fixed_anchors(results):
     from tree_es.study import stats
 
     summary, missing = _frames(results)
-    tex = tables.aggregate_latex(summary, missing, reps=50)
-    expected = stats.aggregate_table(summary.assign(env=summary["slug"]), reps=50).set_index("label")
+    anchors = {"CartPole-v1": 20.0}  # Pendulum has no anchor: it is not pooled
+    tex = tables.aggregate_latex(summary, missing, anchors, reps=50)
     rows = {r[0]: r for r in _rows(tex)}
-    assert list(rows) == ["tree/linear", "linear", "mlp"]  # the thesis's order
-    for label, r in rows.items():
-        e = expected.loc[label]
-        assert r[1:4] == [str(int(e["n_envs"])), str(int(e["n"])), latex.cell_number(e["iqm"], 2)]
-    # CartPole (threshold 475): mlp's 110 and 150 are its worst runs' scale bottom -> 0 and 0.11
-    assert rows["mlp"][3] == f"{stats.iqm([0.0, 40 / 365]):.2f}"
+    assert list(rows) == ["tree/linear", "mlp"]  # the thesis's order; linear ran on Pendulum only
+    assert "Left out, for want of runs on every pooled environment: linear." in tex
+    # mlp's 110 and 150 on CartPole's scale, random 20 .. threshold 475
+    assert rows["mlp"][1:3] == ["2", f"{stats.iqm([90 / 455, 130 / 455]):.2f}"]
+    assert r"Environments pooled (\texttt{CartPole-v1})" in tex
+    checked = tables.aggregate_latex(summary, missing, anchors, exclude=["CartPole-v1"], reps=50)
+    assert "No environment has a random-policy anchor" in checked and "Sanity checks left out" in checked

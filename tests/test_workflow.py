@@ -84,7 +84,7 @@ def test_adding_a_row_schedules_only_its_runs(tmp_path):
     assert train_jobs(out) == {("cartpole_new", 100), ("cartpole_new", 101)}
     counts = job_counts(out)
     assert counts["train"] == 2 and counts["aggregate"] == 1 and counts["tables_results"] == 1
-    assert {r for r in counts if r.startswith("figure_")} >= {"figure_curves", "figure_scores", "figure_solved"}
+    assert {r for r in counts if r.startswith("figure_")} >= {"figure_curves", "figure_scores", "figure_across"}
 
 
 def test_the_switch_table_is_one_of_the_chapters_tables(tmp_path):
@@ -243,7 +243,7 @@ def test_test_config_end_to_end(tmp_path):
             for ext in ("pdf", "png"):
                 assert (work / f"paper/figures/{kind}_{slug}.{ext}").stat().st_size > 1000, (kind, slug)
         assert (work / f"paper/tables/results_{slug}.tex").stat().st_size > 200
-    for name in ("solved.pdf", "solved.png"):
+    for name in ("across.pdf", "across.png"):
         assert (work / "paper/figures" / name).stat().st_size > 1000
     for name in ("results.tex", "stats.tex", "poi.tex", "hyperparameters.tex"):
         assert r"\toprule" in (work / "paper/tables" / name).read_text()
