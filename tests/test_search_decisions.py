@@ -790,7 +790,7 @@ def test_training_backend_falls_back_to_gymnasium_only_without_envpool(capsys: p
         assert search.training_backend("envpool") == "envpool"
 
 
-# ---- survivors of the mutation run of 2026-12-17 (issue 16) ------------------------------------
+# ---- the decisions a mutation run found untested: stagnation, budgets, validation candidates ----------
 class Collecting(Scripted):
     """`Scripted` that records the leaf it is asked to adapt and each call's `collect` flag
     ("missing" when not passed), and, when asked to collect, reports observation sums: every
