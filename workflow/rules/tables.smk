@@ -1,35 +1,31 @@
-# Tables of the results chapter (paper/tables/*.tex, booktabs) and results/summary.md; the
-# hyperparameters of the main and the shipped tables; a growth comparison per env with growth rows.
-# They rerun when results/, the experiments table or the code they run change (TABLE_CODE:
-# tree_es.study.tables and everything it imports); none of them trains.
-from tree_es.study.tables import TABLES
+# Tables of the results chapter (paper/tables/*.tex, booktabs) and results/summary.md: one rule
+# per kind of the table registry (tree_es.study.table_registry.TABLES), per environment
+# (results_{slug}.tex; growth_{slug}.tex for envs with growth rows, reading that env's
+# aggregates) or over all of them; the hyperparameters of the main and the shipped tables.
+# They rerun when what they read or the code they run changes; none of them trains.
+from tree_es.study.table_registry import TABLES
 
+for kind in TABLES.values():
 
-rule tables_results:
-    input:
-        summary="results/summary.csv",
-        missing="results/missing.csv",
-        experiments=config["experiments"],
-        shipped=SHIPPED_TABLES,
-        schema=EXPERIMENTS_SCHEMA,
-    output:
-        **{name: f"paper/tables/{name}.tex" for name in TABLES},
-        markdown="results/summary.md",
-        per_env=expand("paper/tables/results_{slug}.tex", slug=SLUGS),
-        growth=expand("paper/tables/growth_{slug}.tex", slug=GROWTH_SLUGS),
-    log:
-        "logs/tables.log",
-    localrule: True
-    params:
-        slugs=SLUGS,
-        growth_slugs=GROWTH_SLUGS,
-        stats=config["stats"],
-        code=TABLE_CODE,
-    script:
-        "../scripts/tables.py"
+    rule:
+        name:
+            f"table_{kind.name}"
+        input:
+            **PLAN.table_inputs(kind, schema=EXPERIMENTS_SCHEMA),
+        output:
+            kind.path,
+        log:
+            f"logs/tables/{kind.stem}.log",
+        localrule: True
+        params:
+            kind=kind.name,
+            stats=config["stats"],
+            code=pipeline.code("tables"),
+        script:
+            "../scripts/table.py"
 
 
 rule tables:
     input:
-        table_files(),
+        PLAN.table_files(),
     localrule: True
