@@ -13,8 +13,8 @@ properties:
     type: boolean
     default: false
     description: >
-      aggregate, draw and tabulate only the runs that exist, never train; set by the
-      --keep-going fallback, or by hand (--config partial=true) to redraw incomplete results
+      aggregate, draw and tabulate only the runs that exist, never train; set it
+      (--config partial=true) to draw incomplete results, e.g. after a failed run
   shipped:
     type: array
     items:
