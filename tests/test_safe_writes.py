@@ -22,6 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_search import same_run
+from test_validation import QUICK
 
 from tree_es import safeio
 from tree_es.cli import main
@@ -29,25 +30,6 @@ from tree_es.config import ConfigError, Spec, specs
 from tree_es.records import WALL_COLUMNS, read_run_record
 
 ROOT = Path(__file__).resolve().parents[1]
-QUICK = [
-    "--env",
-    "CartPole-v1",
-    "--popsize",
-    "4",
-    "--episodes",
-    "1",
-    "--max-generations",
-    "2",
-    "--max-env-steps",
-    "0",
-    "--validate-every",
-    "1",
-    "--val-episodes",
-    "2",
-    "--test-episodes",
-    "2",
-    "--quiet",
-]
 FAST = settings(
     deadline=None,
     max_examples=25,
