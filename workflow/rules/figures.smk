@@ -15,6 +15,8 @@ rule random_policy:
     log:
         "logs/random_policy.log",
     localrule: True
+    conda:
+        "../envs/tree-es.yaml"
     params:
         envs=[(slug, e.config.env, e.config.env_kwargs) for slug, e in {e.slug: e for e in REPORTED}.items()],
     script:
