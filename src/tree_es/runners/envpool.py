@@ -274,7 +274,7 @@ class _Lane:
         envpool/core/py_envpool.h) for threads that step after `_send` returns, and a freed
         array's memory goes to the next numpy array of its size. Not seen to matter with 1.2.5:
         with the actions freed and their memory refilled at once, 2-group runs still equaled
-        1-group runs (60 repeats, 2026-12-20)."""
+        1-group runs in 60 repeats."""
         self._send(self.ids, acts)
         self.sent = acts
         self.pending = True
