@@ -727,18 +727,25 @@ def test_the_setup_names_the_machines_the_runs_trained_on(tmp_path):
     assert runs_setup(pd.DataFrame({"path": [str(tmp_path / "nowhere")]})) is None
 
 
+def _signed_record(folder, record: dict) -> None:
+    """A run.json as records writes it: with the digest of its own fields (and no files listed)."""
+    from tree_es.records import json_text, record_digest
+
+    folder.mkdir()
+    record = {**record, "files": {}}
+    (folder / "run.json").write_text(json_text({**record, "digest": record_digest(record)}))
+
+
 def test_the_machines_are_those_of_the_reported_runs_only(summary_csv, tmp_path):
     frame = pd.read_csv(summary_csv)
     paths = []
     for i in range(len(frame)):
         folder = tmp_path / f"run{i}"
-        folder.mkdir()
-        (folder / "run.json").write_text(json.dumps({"machine": {"cpu": "AMD EPYC", "cores": 2}, "versions": {}}))
+        _signed_record(folder, {"machine": {"cpu": "AMD EPYC", "cores": 2}, "versions": {}})
         paths.append(str(folder))
     frame["path"], frame["role"] = paths, "model"
     variant = tmp_path / "variant"
-    variant.mkdir()
-    (variant / "run.json").write_text(json.dumps({"machine": {"cpu": "Other CPU", "cores": 8}, "versions": {}}))
+    _signed_record(variant, {"machine": {"cpu": "Other CPU", "cores": 8}, "versions": {}})
     grown = frame.iloc[[0]].assign(experiment="cp_growth", role="growth", path=str(variant))
     m = macros.compute_numbers(pd.concat([frame, grown], ignore_index=True), software=SOFTWARE, facts=FACTS, reps=20)
     assert m["HardwareCpu"] == "AMD EPYC" and m["HardwareCores"] == "2"  # the growth variant's machine is not counted

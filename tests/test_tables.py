@@ -181,7 +181,8 @@ def test_hyperparameter_table_lists_the_config_in_force():
     experiments = load_experiments(ROOT / "config" / "experiments.tsv", check_envs=False)
     tex = tables.hyperparameter_latex(experiments, "config/experiments.tsv")
     for e in experiments:
-        assert " & " + tables.tex_escape(e.name) in tex or tables.tex_escape(e.name) + " & " in tex
+        name = tables.tex_escape(e.name)
+        assert any(cell in tex for cell in (f" & {name}", f"{name} & ", f"\\rotatebox{{70}}{{{name}}}"))
     assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps & " in tex
     assert r"\texttt{sigma0} = 0.5" in tex  # constant over the table: in the note
     assert r"\begin{longtable}{@{}lrrrrrrr@{}}" in tex  # a column per experiment of the widest env (7)
