@@ -43,7 +43,7 @@ def test_report_embeds_every_figure(tmp_path: Path) -> None:
     html = (work / "report.html").read_text()
     figures = sorted((work / "paper/figures").glob("*.png"))
     stems = {p.stem for p in figures}
-    assert {"curves_CartPole-v1", "scores_Pendulum-v1", "rollout_CartPole-v1", "solved"} <= stems
+    assert {"curves_CartPole-v1", "scores_Pendulum-v1", "rollout_CartPole-v1", "across"} <= stems
     for png in figures:  # each PNG is inside the page itself, byte for byte (self-contained report)
         assert base64.b64encode(png.read_bytes()).decode() in html, png.name
     for gif in (work / "paper/figures").glob("*.gif"):
