@@ -264,13 +264,13 @@ def test_a_path_like_kwarg_writes_nothing_outside_results_and_paper(tmp_path: Pa
         "validate_every\tval_episodes\ttest_episodes\n"
         'evil\tcorridor:Corridor-v0\t{"label": "/../../../../x%#&"}\ttree\t1\t4\t1\t2\t0\t1\t2\t2\n'
     )
+    # the example module is data's to name only once the config allows it (docs/bad_input.md)
+    (work / "config" / "evil.yaml").write_text("experiments: config/evil.tsv\nallow_import: [corridor]\n")
     before = {p for p in tmp_path.rglob("*")}
     env = {**os.environ, "PYTHONPATH": EXAMPLES + os.pathsep + os.environ.get("PYTHONPATH", "")}
     os.environ["PYTHONPATH"] = env["PYTHONPATH"]
     try:
-        p = snakemake(
-            work, "--cores", "1", "--config", "experiments=config/evil.tsv", "--", "results/summary.csv", "tables"
-        )
+        p = snakemake(work, "--cores", "1", "--configfile", "config/evil.yaml", "--", "results/summary.csv", "tables")
     finally:
         os.environ["PYTHONPATH"] = env["PYTHONPATH"].split(os.pathsep, 1)[1]
     assert p.returncode == 0, p.stderr[-3000:]
