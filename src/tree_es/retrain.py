@@ -14,13 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from .config import ConfigError, TrainConfig
-
-WALL_CLOCK = ("wall_s",)
-"""log.csv columns that measure time, not the search."""
+from .records import WALL_COLUMNS
 
 
 def _log_rows(text: str) -> list[dict[str, str]]:
-    return [{k: v for k, v in row.items() if k not in WALL_CLOCK} for row in csv.DictReader(io.StringIO(text))]
+    return [{k: v for k, v in row.items() if k not in WALL_COLUMNS} for row in csv.DictReader(io.StringIO(text))]
 
 
 def differences(a: Path, b: Path) -> list[str]:
