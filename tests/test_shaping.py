@@ -96,7 +96,9 @@ def test_only_training_is_shaped_and_only_walkers_are_watched() -> None:
     cfg = TrainConfig(env="BipedalWalker-v3", fall_penalty=0.0, progress_steps=200)
     train, test = shaping(cfg, training=True), shaping(cfg, training=False)
     assert train == Shaping(2, FALL_REWARD, 0.0, 200)
-    assert test == Shaping(2, FALL_REWARD) and math.isnan(test.fall_penalty) and test.progress_steps == 0
+    # fields one by one: from Python 3.13 a dataclass's == compares nan fields with ==, never equal
+    assert (test.velocity, test.fall_reward, test.progress_steps) == (2, FALL_REWARD, 0)
+    assert math.isnan(test.fall_penalty)
     assert shaping(TrainConfig(env="BipedalWalker-v3"), training=True) is None  # the compiled step
     assert shaping(TrainConfig(env="CartPole-v1"), training=False) is None
     with pytest.raises(ConfigError, match="only for BipedalWalker-v3, BipedalWalkerHardcore-v3, not CartPole-v1"):
