@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tree_es import search
+from tree_es import growth, search
 from tree_es.config import TrainConfig
 from tree_es.fitness import PURPOSES, Episodes
 from tree_es.models import model_from_dict
@@ -188,7 +188,7 @@ def test_shape_best_tracks_the_current_shape_and_survives_growth() -> None:
     search._validate(config, ev, state, candidates(2.0, 1.0, n=state.model.n_weights))
     before = state.model.copy()
     before.set_weights(state.current_best[0])
-    assert search._grow_or_restart(config, ev, state) is True
+    assert growth.grow_or_restart(config, ev, state) is True
     grown_w, val = state.current_best
     assert val == 2.0 and state.model.n_nodes == 5
     np.testing.assert_array_equal(grown_w, state.model.get_weights())
@@ -280,7 +280,7 @@ def test_growth_off_never_grows() -> None:
 def test_visits_growth_splits_the_most_visited_leaf(visits: list[int], grown_side: str) -> None:
     config, ev, state = setup(Scripted(counts=visits), growth="visits")
     state.current_best = (state.model.get_weights(), 1.0)
-    search._grow_or_restart(config, ev, state)
+    growth.grow_or_restart(config, ev, state)
     root = state.model.tree.root
     assert not getattr(root, grown_side).is_leaf  # ties go to the leftmost leaf
     assert getattr(root, "right" if grown_side == "left" else "left").is_leaf
@@ -290,9 +290,9 @@ def test_visits_growth_splits_the_most_visited_leaf(visits: list[int], grown_sid
 
 def test_growth_sigma_and_sigma0_after_growth_and_restart() -> None:
     config, ev, state = setup(growth_sigma=0.05, sigma0=0.3)
-    assert search._grow_or_restart(config, ev, state) is True and state.opt.sigma == 0.05
+    assert growth.grow_or_restart(config, ev, state) is True and state.opt.sigma == 0.05
     config, ev, state = setup(growth_sigma=0.05, sigma0=0.3, model="linear")
-    assert search._grow_or_restart(config, ev, state) is False and state.opt.sigma == 0.3
+    assert growth.grow_or_restart(config, ev, state) is False and state.opt.sigma == 0.3
 
 
 # ---- early stop: validation mean - 1 SE >= threshold -----------------------------------------
@@ -391,9 +391,9 @@ def test_no_restart_when_the_budget_is_spent() -> None:
 
 def test_restart_streams_differ_and_are_seeded() -> None:
     config, ev, a = setup(model="linear")
-    search._grow_or_restart(config, ev, a)
+    growth.grow_or_restart(config, ev, a)
     _, _, b = setup(model="linear")
-    search._grow_or_restart(config, ev, b)
+    growth.grow_or_restart(config, ev, b)
     xa, xb = np.asarray(a.opt.ask()), np.asarray(b.opt.ask())
     np.testing.assert_array_equal(xa, xb)  # same run seed: same restart
     _, _, c = setup(model="linear")
@@ -755,7 +755,7 @@ def test_warm_growth_restarts_cma_with_the_carried_distribution() -> None:
     shadow.model.set_weights(shadow.current_best[0])
     source, group = shadow.model.grow(shadow.growth_rng, init_scale=config.init_scale)
     expected = grown_covariance(shadow.opt.distribution(), source, group)
-    assert search._grow_or_restart(config, ev, state) is True
+    assert growth.grow_or_restart(config, ev, state) is True
     np.testing.assert_array_equal(state.model.get_weights(), shadow.model.get_weights())
     np.testing.assert_array_equal(np.asarray(state.opt.mean), shadow.model.get_weights())
     assert state.opt.sigma == pytest.approx(np.sqrt(np.mean(np.diag(expected))), rel=1e-12)
@@ -766,14 +766,14 @@ def test_visits_growth_counts_on_the_validation_seeds_and_adds_their_steps() -> 
     config, ev, state = setup(Scripted(counts=[9, 7, 2]), growth="visits")
     state.current_best = (state.model.get_weights(), 1.0)
     state.val_env_steps = 100
-    search._grow_or_restart(config, ev, state)
+    growth.grow_or_restart(config, ev, state)
     np.testing.assert_array_equal(ev.calls[-1][2], search.episode_seeds(0, "validation", 0, config.val_episodes))
     assert state.val_env_steps == 100 + config.val_episodes * 3
 
 
 def test_growing_a_single_leaf_draws_the_new_root_with_init_scale() -> None:
     config, ev, state = setup(init_depth=0, init_scale=5.0)
-    search._grow_or_restart(config, ev, state)
+    growth.grow_or_restart(config, ev, state)
     root = state.model.tree.root.fn.weights
     assert state.model.n_nodes == 3 and np.abs(root).max() <= 5.0 and np.abs(root).max() > 0.1
 
@@ -1128,7 +1128,7 @@ def test_a_growth_restart_keeps_the_step_size_with_growth_restart_sigma() -> Non
         step(config, ev, state)
     sigma = state.opt.sigma
     assert sigma != 0.9
-    assert search._grow_or_restart(config, ev, state) is True
+    assert growth.grow_or_restart(config, ev, state) is True
     assert state.opt.sigma == sigma
     cov = state.opt.distribution()
     assert cov is not None

@@ -27,7 +27,17 @@ from . import blas
 from .config import FALL_REWARD, FORWARD_VELOCITY, TrainConfig
 from .runners import Aborted, Control, EnvError, Episodes, RowSource, Runner, Shaping, make_runner
 
-__all__ = ["PURPOSES", "Aborted", "EnvError", "Episodes", "Evaluator", "episode_seeds", "fitness", "shaping"]
+__all__ = [
+    "PURPOSES",
+    "Aborted",
+    "EnvError",
+    "Episodes",
+    "Evaluator",
+    "episode_seeds",
+    "fitness",
+    "run_to_end",
+    "shaping",
+]
 
 PURPOSES = {"train": 0, "validation": 1, "test": 2}
 
@@ -257,3 +267,18 @@ def fitness(ep: Episodes) -> tuple[np.ndarray, np.ndarray]:
         f = ep.returns.mean(axis=1)
     f = np.where(broken, -np.inf, f)
     return f, broken
+
+
+def run_to_end(evaluator: Evaluator, *args: Any, **kwargs: Any) -> Episodes:
+    """`evaluator.episodes` run to its end even when a signal arrives: a generation's
+    validation and growth come after CMA-ES was told, so they cannot be rolled back; the
+    signal stays remembered (`signals.SignalFlag`) and the loop stops once the generation is whole."""
+    while True:
+        try:
+            return evaluator.episodes(*args, **kwargs)
+        except Aborted as stop:
+            if stop.reason != "signal":
+                raise
+            control = getattr(evaluator, "control", None)
+            if control is not None and hasattr(control, "clear"):
+                control.clear()

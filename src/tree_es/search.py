@@ -10,8 +10,8 @@ Architecture search: when the best training score has not improved by more than
 `min_delta` for `patience` generations (or pycma itself reports a stop), the tree grows
 by `Tree.add_node` (Algorithm 3) from the best validated weights of its current shape;
 growth is function-preserving, so the new, larger weight vector starts where the old one
-ended, and CMA-ES restarts from it with `sigma0` (or `growth_sigma`). Models that cannot
-grow restart CMA-ES at the same point instead.
+ended, and CMA-ES restarts from it (growth.py). Models that cannot grow restart CMA-ES at
+the same point instead, with the restart schedule's population and step size.
 
 The whole state is checkpointed (checkpoint.py: a pickle signed with this user's key) every
 `checkpoint_every` generations and on SIGTERM/SIGINT; running the same command again resumes
@@ -35,10 +35,11 @@ from . import checkpoint, safeio
 from .checkpoint import CheckpointMismatch, save_checkpoint
 from .config import TrainConfig
 from .finish import finish, scaling_of
-from .fitness import Aborted, Evaluator, episode_seeds, fitness, shaping
+from .fitness import Aborted, Evaluator, episode_seeds, fitness, run_to_end, shaping
+from .growth import grow_or_restart, start_cma, stream
 from .models import build_model
-from .normalize import RunningStats, fold
-from .optimizer import CMA, Restarts, grown_covariance
+from .normalize import RunningStats
+from .optimizer import Restarts
 from .policy import env_spec_info, solve_threshold
 from .progress import RunProgress, progress_period
 from .records import part_path, remove_stale_parts
@@ -48,19 +49,6 @@ from .validate import RunLock, check_out_name, check_resources, check_run_paths
 
 #: stand-in fitness CMA-ES is told for individuals hit by non-finite rewards/observations
 WORST = -1e300
-
-
-def _stream(config: TrainConfig, name: str, index: int = 0) -> np.random.Generator:
-    """An independent generator for one purpose of the run, derived from the run seed."""
-    code = {"init": 1, "growth": 2, "cma": 3, "restart": 4}[name]
-    return np.random.default_rng(np.random.SeedSequence([config.seed, code, index]))
-
-
-def _cma(
-    config: TrainConfig, x0: np.ndarray, sigma: float, start: int, popsize: int, covariance: np.ndarray | None = None
-) -> CMA:
-    """CMA-ES's start number `start` of the run (its sampler's own stream)."""
-    return CMA(x0, sigma, popsize, _stream(config, "cma", start), config.optimizer_settings(), covariance)
 
 
 # ---- checkpoints (tree_es.checkpoint) -----------------------------------------------------------
@@ -97,7 +85,7 @@ def _initial_state(config: TrainConfig, evaluator: Evaluator) -> State:
         config.model,
         adapter.n_inputs,
         adapter.n_outputs,
-        _stream(config, "init"),
+        stream(config, "init"),
         leaf=config.leaf,
         init_depth=config.init_depth,
         hidden=config.hidden,
@@ -105,46 +93,24 @@ def _initial_state(config: TrainConfig, evaluator: Evaluator) -> State:
     )
     schedule = Restarts(config.restarts)
     x0 = model.get_weights()
-    opt = _cma(config, x0, config.sigma0, 0, schedule.population(config.optimizer_settings(), len(x0)))
+    opt = start_cma(config, x0, config.sigma0, 0, schedule.population(config.optimizer_settings(), len(x0)))
     stats = RunningStats(adapter.n_inputs) if config.obs_scaling == "running" else None
     return State(
         generation=0,
         opt=opt,
         model=model,
-        growth_rng=_stream(config, "growth"),
+        growth_rng=stream(config, "growth"),
         schedule=schedule,
-        restart_rng=_stream(config, "restart"),
+        restart_rng=stream(config, "restart"),
         obs_stats=stats,
     )
-
-
-def _raw(state: State, weights: np.ndarray) -> np.ndarray:
-    """The weights in raw observation units: CMA-ES's weights with the normalization folded in."""
-    if state.obs_stats is None:
-        return weights
-    return fold(state.model.layout(), weights, state.obs_stats.mean, state.obs_stats.std)
-
-
-def _completed(evaluator: Evaluator, *args: Any, **kwargs: Any) -> Any:
-    """`evaluator.episodes` run to its end even when a signal arrives: a generation's
-    validation and growth come after CMA-ES was told, so they cannot be rolled back; the
-    signal is remembered (`_SignalFlag`) and the loop stops once the generation is whole."""
-    while True:
-        try:
-            return evaluator.episodes(*args, **kwargs)
-        except Aborted as stop:
-            if stop.reason != "signal":
-                raise
-            control = getattr(evaluator, "control", None)
-            if control is not None and hasattr(control, "clear"):
-                control.clear()
 
 
 def _validate(config: TrainConfig, evaluator: Evaluator, state: State, candidates: np.ndarray) -> float:
     """Score candidates on the validation seeds; update the incumbent and the shape's best."""
     seeds = episode_seeds(config.seed, "validation", 0, config.val_episodes)
-    raw = _raw(state, candidates)
-    ep = _completed(evaluator, state.model.layout(), raw, seeds)
+    raw = state.raw(candidates)
+    ep = run_to_end(evaluator, state.model.layout(), raw, seeds)
     state.val_env_steps += int(ep.lengths.sum())
     scores, _ = fitness(ep)
     i = int(np.argmax(scores))
@@ -158,54 +124,6 @@ def _validate(config: TrainConfig, evaluator: Evaluator, state: State, candidate
         state.incumbent = {"model": snapshot.to_dict(), "val": val, "val_se": se, "generation": state.generation}
         state.inc_stall = 0
     return val
-
-
-def _grow_or_restart(config: TrainConfig, evaluator: Evaluator, state: State) -> bool:
-    """Grow the tree from its shape's best weights and restart CMA-ES, or just restart (with
-    the population and step size of the restart schedule); True if it grew."""
-    weights = state.current_best[0] if state.current_best is not None else state.opt.mean
-    grew = False
-    warm_cov = None
-    if config.grows and state.model.can_grow(config.max_nodes):
-        state.model.set_weights(weights)
-        leaf_index = None
-        if config.growth == "visits":
-            seeds = episode_seeds(config.seed, "validation", 0, config.val_episodes)
-            ep = _completed(evaluator, state.model.layout(), _raw(state, weights[None, :]), seeds, count=True)
-            state.val_env_steps += int(ep.lengths.sum())
-            assert ep.counts is not None  # count=True
-            counts = ep.counts[0]
-            leaves = [i for i, left in enumerate(state.model.layout().left) if left < 0]
-            leaf_index = max(leaves, key=lambda i: (counts[i], -i))
-        source, group = state.model.grow(state.growth_rng, leaf_index=leaf_index, init_scale=config.init_scale)
-        if config.growth_restart == "warm":
-            warm_cov = grown_covariance(state.opt.distribution(), source, group)
-        weights = state.model.get_weights()
-        if state.current_best is not None:  # growth keeps the function, hence the score
-            state.current_best = (weights.copy(), state.current_best[1])
-        state.growths += 1
-        grew = True
-    state.restarts += 1
-    settings = config.optimizer_settings()
-    if grew:
-        popsize = state.schedule.population(settings, len(weights))
-        if warm_cov is not None:
-            # sigma^2 C with sigma = 1 is the old distribution; CMA-ES then adapts both as usual
-            sigma = float(np.sqrt(np.mean(np.diag(warm_cov))))
-            state.opt = _cma(config, weights, sigma, state.restarts, popsize, warm_cov / sigma**2)
-        else:
-            if config.growth_restart == "sigma":
-                sigma = state.opt.sigma
-            else:
-                sigma = config.growth_sigma if config.growth_sigma > 0 else config.sigma0
-            state.opt = _cma(config, weights, sigma, state.restarts, popsize)
-    else:
-        popsize, sigma = state.schedule.next(settings, len(weights), config.sigma0, state.restart_rng)
-        state.opt = _cma(config, weights, sigma, state.restarts, popsize)
-    state.ref_score = -math.inf
-    state.stall = 0
-    state.inc_stall = 0
-    return grew
 
 
 def training_backend(backend: str) -> str:
@@ -273,7 +191,7 @@ def _scored_generation(
     try:
         ep = evaluator.episodes(
             state.model.layout(),
-            _raw(state, X),
+            state.raw(X),
             seeds,
             collect=state.obs_stats is not None,
             step_limit=limit,
@@ -351,7 +269,7 @@ def _generation(config: TrainConfig, evaluator: Evaluator, state: State, thresho
         "cma_stop": " ".join(sorted(stops)),
     }
     if (stagnated or stalled or stops) and _budget_left(config, state):
-        row["grew"] = _grow_or_restart(config, evaluator, state)
+        row["grew"] = grow_or_restart(config, evaluator, state)
         row["restarted"] = True  # growing restarts CMA-ES too
     moments = ep.obs_moments()
     if state.obs_stats is not None and moments is not None:  # next generation reads the new statistics

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .normalize import RunningStats
+from .normalize import RunningStats, fold
 from .optimizer import CMA, Restarts
 
 
@@ -47,3 +47,10 @@ class State:
     stop_reason: str | None = None
     log: list = field(default_factory=list)
     obs_stats: RunningStats | None = None  # obs_scaling running: what the weights are read against
+
+    def raw(self, weights: np.ndarray) -> np.ndarray:
+        """`weights` (CMA-ES's, one row per candidate) in raw observation units: the running
+        normalization folded in, so that the runners and the saved model see raw observations."""
+        if self.obs_stats is None:
+            return weights
+        return fold(self.model.layout(), weights, self.obs_stats.mean, self.obs_stats.std)
