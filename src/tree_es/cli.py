@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from . import safeio
-from .config import BACKENDS, MAX_SEED, MAX_VAL_EPISODES, ConfigError, Spec, TrainConfig, specs
+from .config import BACKENDS, ConfigError, Spec, TrainConfig, specs
 
 EXIT_USAGE = 2
 
@@ -253,70 +253,23 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_output_file(path: Path, what: str, inputs: dict[str, Path]) -> None:
-    """Refuse an output file named on the command line that tree-es may not write: not a file
-    name in an existing folder, a symlink or other non-regular file, a file inside a run
-    folder, or one of the command's `inputs`."""
-    if str(path) in ("", ".") or path.name in ("", ".", "..") or safeio.is_folder(path) or not path.parent.is_dir():
-        raise ConfigError(f"{what} {path}: expected a file name in an existing folder")
-    safeio.check_target(path, what)
-    safeio.refuse_inside_run_folder(path, what, "write it elsewhere")
-    safeio.refuse_same_file(path, inputs, what)
-
-
 def _evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .fitness import Evaluator, episode_seeds
-    from .modelfile import load_model, model_shape
-    from .records import read_run_record, write_csv
+    from .evaluate import evaluate_model
+    from .records import write_csv
     from .safeio import printable
-    from .tree import TreeFormatError
 
-    if not 1 <= args.episodes <= MAX_VAL_EPISODES:
-        raise ConfigError(f"--episodes: expected an integer from 1 to {MAX_VAL_EPISODES:,}, got {args.episodes}")
-    if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
-        raise ConfigError(f"--seed: expected an integer from 0 to {MAX_SEED}, got {args.seed}")
-    if args.csv is not None:
-        check_output_file(args.csv, "--csv", {"model file": args.model})
-    model, meta = load_model(args.model)
-    seed = args.seed
-    if seed is None:
-        record = read_run_record(args.model.parent) if args.model.name == "tree.json" else None
-        seed = record.get("seed", 0) if record else 0
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise TreeFormatError(f"{args.model.parent / 'run.json'}: 'seed' must be an integer >= 0; pass --seed")
-    seeds = episode_seeds(seed, "test", 0, args.episodes)
-    with Evaluator(
-        meta["env"],
-        meta.get("env_kwargs") or {},
-        0,
-        args.backend,
-        obs_scaling=meta.get("obs_scaling", "none"),
-        wrappers=tuple(meta.get("wrappers") or ()),
-    ) as ev:
-        adapter = ev.adapter(meta.get("leaf") or "linear")
-        shape = model_shape(model)
-        if shape != (adapter.n_inputs, adapter.n_outputs):
-            raise TreeFormatError(
-                f"{args.model}: the model maps {shape[0]} inputs to {shape[1]} outputs, but {printable(meta['env'])} has "
-                f"{adapter.n_inputs} observations and {adapter.n_outputs} actions"
-            )
-        ep = ev.episodes(model.layout(), model.get_weights()[None, :], seeds)
-    r = ep.returns[0]
+    if args.csv is not None:  # refused before any episode runs
+        safeio.check_output_file(args.csv, "--csv", {"model file": args.model})
+    result = evaluate_model(args.model, args.episodes, args.seed, args.backend)
+    r = result.returns
     print(
-        f"{printable(meta['env'])}: mean {np.mean(r):.2f} ± {np.std(r):.2f}, median {np.median(r):.2f}, "
-        f"min {np.min(r):.2f}, max {np.max(r):.2f} over {args.episodes} episodes (test seeds of run seed {seed})"
+        f"{printable(result.env)}: mean {np.mean(r):.2f} ± {np.std(r):.2f}, median {np.median(r):.2f}, "
+        f"min {np.min(r):.2f}, max {np.max(r):.2f} over {args.episodes} episodes (test seeds of run seed {result.seed})"
     )
-    if args.csv:
-        write_csv(  # safeio.write_atomic: a regular file, never through a link
-            args.csv,
-            ["episode", "seed", "return", "length"],
-            [
-                {"episode": i, "seed": int(s), "return": float(x), "length": int(n)}
-                for i, (s, x, n) in enumerate(zip(seeds, r, ep.lengths[0]))
-            ],
-        )
+    if args.csv:  # safeio.write_atomic: a regular file, never through a link
+        write_csv(args.csv, ["episode", "seed", "return", "length"], result.rows())
     return 0
 
 

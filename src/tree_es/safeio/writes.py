@@ -258,3 +258,14 @@ def refuse_same_file(output: Path, inputs: dict[str, Path], what: str) -> None:
     for role, path in inputs.items():
         if same_file(output, path):
             raise ConfigError(f"{what} {output}: is the {role} {path} this command reads; write it elsewhere")
+
+
+def check_output_file(path: Path, what: str, inputs: dict[str, Path]) -> None:
+    """Refuse an output file named by a user that tree-es may not write: not a file name in
+    an existing folder, a symlink or other non-regular file, a file inside a run folder, or
+    one of the command's `inputs`."""
+    if str(path) in ("", ".") or path.name in ("", ".", "..") or is_folder(path) or not path.parent.is_dir():
+        raise ConfigError(f"{what} {path}: expected a file name in an existing folder")
+    check_target(path, what)
+    refuse_inside_run_folder(path, what, "write it elsewhere")
+    refuse_same_file(path, inputs, what)
