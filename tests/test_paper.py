@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from tree_es.study import latex, primary
-from tree_es.study.paper import build, data, prose, sections
+from tree_es.study.paper import build, comparisons, data, prose, sections
 from tree_es.study.paper import numbers as macros
 from tree_es.study.significance import Verdict
 
@@ -305,7 +305,7 @@ def test_perceptron_pairs_only_runs_of_the_same_config(summary_csv):
     frame.loc[(frame["label"] == "tree/perceptron") & (frame["seed"] == 0), "max_nodes"] = 31
     frame.loc[(frame["label"] == "tree/perceptron") & (frame["seed"] == 1), "test_mean"] = 1.0
     group = data.load_summary(frame)
-    assert macros.perceptron_matches_linear(group[group["env"] == "CartPole-v1"]) == (1, 2)
+    assert comparisons.perceptron_matches_linear(group[group["env"] == "CartPole-v1"]) == (1, 2)
 
 
 def test_trees_that_never_split_are_counted_and_named(summary_csv):

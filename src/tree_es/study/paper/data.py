@@ -26,6 +26,7 @@ from ...experiments import env_display, env_slug
 from ...provenance import setup_summary, versions
 from ...records import read_run_record
 from .. import style
+from ..aggregate import TREE_PREFIX
 from ..latex import MISSING, env_macro, isnan, label_macro, parse_kwargs
 
 REQUIRED = ("experiment", "env", "label", "seed", "test_mean", "solved", "env_steps", "wall_s")
@@ -72,6 +73,16 @@ def median(x: pd.Series) -> float:
     """Median of the numbers in a column, NaN when it has none."""
     x = pd.to_numeric(x, errors="coerce").dropna()
     return float(x.median()) if len(x) else math.nan
+
+
+def numeric(x: pd.Series) -> pd.Series:
+    """A column as numbers (NaN where a cell is not one)."""
+    return pd.to_numeric(x, errors="coerce")
+
+
+def tree_runs(frame: pd.DataFrame) -> pd.DataFrame:
+    """The tree runs of a summary (labels tree/...)."""
+    return frame[frame["label"].str.startswith(TREE_PREFIX)]
 
 
 def column(group: pd.DataFrame, name: str) -> pd.Series:
