@@ -19,7 +19,7 @@ from tree_es.study import growth, tables
 from tree_es.study.aggregate import best_run, growth_runs, main_runs, write_aggregates
 from tree_es.study.figures import FigureData, env_runs, figure_stems
 from tree_es.study.paper import numbers, sections
-from tree_es.study.paper.prose import growth_reading
+from tree_es.study.paper.growth_prose import growth_reading
 
 # (experiment, role, config, nodes per generation, test returns) on CartPole-v1, seeds 100 and 101
 RUNS = [

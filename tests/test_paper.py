@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from tree_es.study import latex, primary
-from tree_es.study.paper import build, comparisons, data, prose, sections
+from tree_es.study.paper import build, comparisons, data, growth_prose, prose, sections, setup_prose
 from tree_es.study.paper import numbers as macros
 from tree_es.study.significance import Verdict
 
@@ -623,14 +623,14 @@ def test_the_chapter_says_which_curves_were_still_rising(summary_csv, tmp_path):
 
 
 def test_curves_at_end_words_follow_the_data():
-    assert prose.curves_at_end([]) == ""
-    both = prose.curves_at_end([("tree/linear", "+12.5", "+20.0", "rising"), ("mlp", "+3.0", "+4.0", "rising")])
+    assert growth_prose.curves_at_end([]) == ""
+    both = growth_prose.curves_at_end([("tree/linear", "+12.5", "+20.0", "rising"), ("mlp", "+3.0", "+4.0", "rising")])
     assert both == (
         r"At the end of the budget, the validation curves of \textsf{tree/linear} and \textsf{mlp} were still "
         r"rising (IQM +12.5 and +3.0 in return over the last fifth of the environment steps, after +20.0 and "
         r"+4.0 over the fifth before); a larger budget might still raise their scores."
     )
-    flat = prose.curves_at_end([("mlp", "0.0", "+1.0", "flat")], "2.00 million")
+    flat = growth_prose.curves_at_end([("mlp", "0.0", "+1.0", "flat")], "2.00 million")
     assert flat == (
         r"At the end of the budget, the validation curve of \textsf{mlp} had flattened (IQM 0.0 in return over "
         r"the last fifth of the 2.00 million environment steps)."
@@ -696,10 +696,10 @@ def test_config_choices_are_said_in_words_with_no_empty_list():
 
 def test_popsize_zero_is_named_apart_from_the_numbers():
     frame = pd.DataFrame({"popsize": [0, 40, 40]})
-    text = prose.config_phrase(frame, "popsize", "int")
+    text = setup_prose.config_phrase(frame, "popsize", "int")
     assert text == r"pycma's default (\(4 + \lfloor 3 \ln n \rfloor\) for \(n\) weights) or 40"
     assert "default to" not in text  # the old "a population of pycma's default to 40"
-    assert prose.config_phrase(pd.DataFrame({"popsize": [8, 16]}), "popsize", "int") == "8 to 16"
+    assert setup_prose.config_phrase(pd.DataFrame({"popsize": [8, 16]}), "popsize", "int") == "8 to 16"
 
 
 def test_the_setup_names_the_machines_the_runs_trained_on(tmp_path):

@@ -19,7 +19,7 @@ FLAT_SHARE = 0.05
 """A curve had flattened when its last fifth added less than this share of its whole rise."""
 PARTS = 5
 """`late_gains` compares the last 1/PARTS of the steps with the 1/PARTS before it (the
-chapter's prose, tree_es.study.paper.prose.curves_at_end, says "fifth")."""
+chapter's prose, tree_es.study.paper.growth_prose.curves_at_end, says "fifth")."""
 
 
 LATE_COLUMNS = ["runs", "start", "before", "late", "end", "gain", "gain_before", "rising"]

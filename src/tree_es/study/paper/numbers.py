@@ -42,7 +42,7 @@ from ..latex import (
     textsf,
     texttt,
 )
-from . import prose
+from . import growth_prose, prose, setup_prose
 from .comparisons import across_macros, comparison_macros, perceptron_matches_linear, primary_macros
 from .data import (
     SOFTWARE,
@@ -103,7 +103,7 @@ def global_macros(frame: pd.DataFrame, hardware: Mapping[str, str], software: Ma
         "NumLabels": str(frame["label"].nunique()),
         "NumSeeds": str(frame["seed"].nunique()),
         "SeedRange": fmt_seeds(frame["seed"]),
-        "SeedsByRow": prose.seeds_by_row(frame),
+        "SeedsByRow": setup_prose.seeds_by_row(frame),
         "NumSolved": str(int(frame["solved"].sum())),
         "TotalEnvSteps": fmt_steps(_total(column(frame, budget.STEPS))),
         "TotalTrainEnvSteps": fmt_steps(_total(frame["env_steps"])),
@@ -117,7 +117,7 @@ def global_macros(frame: pd.DataFrame, hardware: Mapping[str, str], software: Ma
         "MedianRunTime": fmt_duration(median(wall)),
         "LongestRunTime": fmt_duration(longest),
     }
-    m["TimeSpent"] = prose.time_spent(
+    m["TimeSpent"] = setup_prose.time_spent(
         m["TotalRunTime"],
         m["MedianRunTime"],
         m["LongestRunTime"],
@@ -138,15 +138,15 @@ def config_macros(frame: pd.DataFrame) -> Macros:
 
     trees = tree_runs(frame)
     m = {
-        "StopRule": prose.stop_rule(frame),
-        "StagnationSignal": prose.choice_phrase(trees, "stagnation", prose.STAGNATION_PHRASES, "train"),
-        "GrowthRestart": prose.choice_phrase(trees, "growth_restart", prose.RESTART_PHRASES, "cold"),
-        "ObsScaling": prose.obs_scaling_sentence(frame),
+        "StopRule": setup_prose.stop_rule(frame),
+        "StagnationSignal": setup_prose.choice_phrase(trees, "stagnation", setup_prose.STAGNATION_PHRASES, "train"),
+        "GrowthRestart": setup_prose.choice_phrase(trees, "growth_restart", setup_prose.RESTART_PHRASES, "cold"),
+        "ObsScaling": setup_prose.obs_scaling_sentence(frame),
     }
     models = frame["label"].str.split("/").str[0]
     for name, kind in CONFIG_MACROS.items():
         rows = frame[models.map(lambda model, name=name: applies(name, model)).astype(bool)]
-        m["Cfg" + letters(name)] = prose.config_phrase(rows, name, kind)
+        m["Cfg" + letters(name)] = setup_prose.config_phrase(rows, name, kind)
     return m
 
 
@@ -217,7 +217,7 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
     envs (``\\GrowthReading``); per env with growth variants, the comparison's counts."""
     counts = growth.growth_counts(everything)
     counts["env"] = [env_display(env, kw) for env, kw in zip(counts["env"], counts["env_kwargs"])]
-    m: Macros = {"GrowthReading": prose.growth_reading(counts)}
+    m: Macros = {"GrowthReading": growth_prose.growth_reading(counts)}
     for slug, g in counts.groupby("slug", sort=False):
         e = everything[everything["slug"] == slug]["env_id"].iloc[0]
         runs, grew = int(g["runs"].sum()), int(g["grew"].sum())
@@ -236,8 +236,8 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
         frame = growth.comparison_runs(everything, slug)
         grown = pd.to_numeric(column(frame, "growths"), errors="coerce").fillna(0).to_numpy() > 0
         same_budget, same_seeds = growth.equal_terms(frame)
-        m[f"GrowthTerms{e}"] = prose.growth_terms(same_budget, same_seeds, fmt_seeds(frame["seed"]))
-        m[f"GrowthRepeats{e}"] = prose.growth_repeats(growth.same_runs(frame))
+        m[f"GrowthTerms{e}"] = growth_prose.growth_terms(same_budget, same_seeds, fmt_seeds(frame["seed"]))
+        m[f"GrowthRepeats{e}"] = growth_prose.growth_repeats(growth.same_runs(frame))
         n = variants[variants["slug"] == slug]["experiment"].nunique()
         m.update(
             {
@@ -250,7 +250,7 @@ def growth_macros(everything: pd.DataFrame) -> Macros:
 
 
 CURVE_STATES = {"rising": "still rising", "flat": "flattened", "solved": "stopped on solving"}
-"""``\\CurveState`` + env + label, per state of prose.curves_at_end."""
+"""``\\CurveState`` + env + label, per state of growth_prose.curves_at_end."""
 
 
 def curve_macros(frame: pd.DataFrame, curves: pd.DataFrame | None) -> Macros:
@@ -285,7 +285,7 @@ def curve_macros(frame: pd.DataFrame, curves: pd.DataFrame | None) -> Macros:
             if not isnan(gain):
                 said.append((label, fmt_signed(gain), fmt_signed(before), kind))
         longest = numeric(column(group, budget.STEPS)).max()  # late_gains' steps: the longest run's
-        m[f"CurvesAtEnd{e}"] = prose.curves_at_end(said, fmt_steps(longest) if not isnan(longest) else None)
+        m[f"CurvesAtEnd{e}"] = growth_prose.curves_at_end(said, fmt_steps(longest) if not isnan(longest) else None)
     return m
 
 

@@ -24,7 +24,8 @@ from ..aggregate import TREE_PREFIX, growth_runs, main_runs, read_missing
 from ..figures.registry import CONVENTIONS, kind_of
 from ..latex import brace_macros, isnan, letters, tex_escape, textsf, texttt
 from .data import EnvFacts, column, env_facts, envs_in_order, labels_in_order, load_summary, median
-from .prose import env_sentences, growth_comparison_sentence, growth_sentence
+from .growth_prose import growth_comparison_sentence, growth_sentence
+from .prose import env_sentences
 
 ROLLOUT_CAPTION = (
     r"a test episode of the run the tree figure shows (\ShownRunLabel{e}, seed \ShownRunSeed{e}), "
