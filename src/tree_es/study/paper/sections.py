@@ -165,6 +165,46 @@ def _env_section(
     return lines + [r"\clearpage"]
 
 
+def _growth_only_section(
+    slug: str,
+    everything: pd.DataFrame,
+    tables: Sequence[Path],
+    figures: Sequence[Path],
+    base: Path,
+    level: str,
+) -> list[str]:
+    """The section of an env whose only runs are a growth comparison's (no main rows yet)."""
+    group = everything[everything["slug"] == slug]
+    env = str(group["env_key"].iloc[0])
+    e = group["env_id"].iloc[0]
+    lines = ["", rf"\{level}{{{texttt(env)}}}\label{{sec:results-{e}}}", ""]
+    lines.append(
+        "Only the growth comparison of this environment has runs here; the runs of its main rows are "
+        "not in the results yet, so it has no results of its own.\n"
+    )
+    lines += _growth_block(
+        e,
+        slug,
+        everything,
+        [t for t in tables if t.stem == f"growth_{slug}"],
+        [p for p in figures if p.stem == f"growthrules_{slug}"],
+        base,
+    )
+    return [*lines, r"\clearpage"]
+
+
+def _across_section(tables: Sequence[Path], figures: Sequence[Path], base: Path, level: str) -> list[str]:
+    """The closing section "Across environments": the tables and figures of no single env (none: nothing)."""
+    if not tables and not figures:
+        return []
+    lines = ["", rf"\{level}{{Across environments}}\label{{sec:results-all}}", "", ACROSS_TEXT, ""]
+    for table in tables:
+        lines += _table_lines(table, base)
+    for fig in figures:
+        lines += _figure(fig, base, figure_caption(fig.stem), f"fig:{letters(fig.stem)}")
+    return [*lines, r"\clearpage"]
+
+
 def write_sections(
     summary_csv: str | Path,
     out_tex: str | Path,
@@ -206,33 +246,11 @@ def write_sections(
             everything,
         )
     for slug in growth_only(everything, slugs):
-        group = everything[everything["slug"] == slug]
-        env = str(group["env_key"].iloc[0])
-        e = group["env_id"].iloc[0]
         slugs.append(slug)
-        lines += ["", rf"\{level}{{{texttt(env)}}}\label{{sec:results-{e}}}", ""]
-        lines.append(
-            "Only the growth comparison of this environment has runs here; the runs of its main rows are "
-            "not in the results yet, so it has no results of its own.\n"
-        )
-        lines += _growth_block(
-            e,
-            slug,
-            everything,
-            [t for t in table_paths if t.stem == f"growth_{slug}"],
-            [p for p in figure_paths if p.stem == f"growthrules_{slug}"],
-            base,
-        )
-        lines.append(r"\clearpage")
+        lines += _growth_only_section(slug, everything, table_paths, figure_paths, base, level)
     rest_tables = [t for t in table_paths if env_of(t, slugs) is None]
     rest_figures = [p for p in figure_paths if env_of(p, slugs) is None]
-    if rest_tables or rest_figures:
-        lines += ["", rf"\{level}{{Across environments}}\label{{sec:results-all}}", "", ACROSS_TEXT, ""]
-        for table in rest_tables:
-            lines += _table_lines(table, base)
-        for fig in rest_figures:
-            lines += _figure(fig, base, figure_caption(fig.stem), f"fig:{letters(fig.stem)}")
-        lines.append(r"\clearpage")
+    lines += _across_section(rest_tables, rest_figures, base, level)
     absent = absent_envs_text(read_missing(missing_csv) if missing_csv else None, set(slugs))
     if absent:
         lines += ["", rf"\{level}{{Runs not yet available}}\label{{sec:results-absent}}", "", absent]
