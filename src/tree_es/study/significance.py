@@ -31,6 +31,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -279,6 +280,27 @@ def verdict(diff: float, p_holm: float, min_p_holm: float, alternative: str, alp
     return Verdict.NOT_SIGNIFICANT
 
 
+def _comparison_row(a: np.ndarray, b: np.ndarray, test: TestResult, alternative: str, statistic: str) -> dict[str, Any]:
+    """One comparison's sizes, means, effect sizes and test (`permutation_test`'s result), Holm aside."""
+    mean_a = float(a.mean()) if a.size else math.nan
+    mean_b = float(b.mean()) if b.size else math.nan
+    return {
+        "n_a": a.size,
+        "n_b": b.size,
+        "mean_a": mean_a,
+        "mean_b": mean_b,
+        "diff": mean_a - mean_b,
+        "cliffs_delta": cliffs_delta(a, b),
+        "poi": probability_of_improvement(a, b),
+        "statistic": statistic,
+        "alternative": alternative,
+        "p": test.p,
+        "exact": test.exact,
+        "n_splits": test.n_splits,
+        "min_p": min_p_value(a.size, b.size, alternative, statistic),
+    }
+
+
 def compare(
     summary: pd.DataFrame,
     comparisons: Sequence[tuple[str, str, str]] | None = None,
@@ -316,29 +338,8 @@ def compare(
         group = frame[frame["_env"] == str(env)]
         a = _finite(group.loc[group["_group"] == str(la), score])
         b = _finite(group.loc[group["_group"] == str(lb), score])
-        result = permutation_test(a, b, alternative, statistic, max_exact, draws, seed)
-        mean_a = float(a.mean()) if a.size else math.nan
-        mean_b = float(b.mean()) if b.size else math.nan
-        rows.append(
-            {
-                "env": env,
-                "a": la,
-                "b": lb,
-                "n_a": a.size,
-                "n_b": b.size,
-                "mean_a": mean_a,
-                "mean_b": mean_b,
-                "diff": mean_a - mean_b,
-                "cliffs_delta": cliffs_delta(a, b),
-                "poi": probability_of_improvement(a, b),
-                "statistic": statistic,
-                "alternative": alternative,
-                "p": result.p,
-                "exact": result.exact,
-                "n_splits": result.n_splits,
-                "min_p": min_p_value(a.size, b.size, alternative, statistic),
-            }
-        )
+        test = permutation_test(a, b, alternative, statistic, max_exact, draws, seed)
+        rows.append({"env": env, "a": la, "b": lb, **_comparison_row(a, b, test, alternative, statistic)})
     out = pd.DataFrame(rows, columns=[c for c in COMPARE_COLUMNS if c not in ("p_holm", "min_p_holm", "verdict")])
     out["p_holm"] = holm(out["p"].to_numpy())
     out["min_p_holm"] = holm(out["min_p"].to_numpy())
