@@ -9,6 +9,8 @@ of the runs' wall-clock seconds.
 
 from __future__ import annotations
 
+from typing import Any
+
 import pandas as pd
 
 from .. import style
@@ -153,18 +155,7 @@ def _sizes(
     if c.empty:
         empty(ax, "no tree runs yet")
     else:
-        for (key, _, _), run in c.groupby([group, "experiment", "seed"], sort=True):
-            ax.step(run[STEPS], run["n_nodes"], where="post", color=styles[key].color, alpha=0.45, linewidth=0.9)
-            grown = run[run["n_nodes"].diff() > 0]
-            ax.plot(
-                grown[STEPS],
-                grown["n_nodes"],
-                "|",
-                color=styles[key].color,
-                markersize=10,
-                markeredgewidth=1.5,
-                alpha=0.8,
-            )
+        _run_sizes(ax, c, group, styles)
         grid = step_grid(c, options.grid_points)
         for key in keys:
             if not (c[group] == key).any():
@@ -180,24 +171,45 @@ def _sizes(
                 gid=f"median:{key}",
             )
         caps = node_limits(s, group, keys)
-        for cap, owners in caps.items():
-            shared = len(caps) == 1
-            ax.axhline(
-                cap,
-                color="#999999" if shared else styles[owners[0]].color,
-                linestyle=":",
-                linewidth=1,
-                label=f"node limit {cap:g}"
-                if shared
-                else f"node limit {cap:g} ({', '.join(names[k] for k in owners)})",
-                gid=f"node-limit:{cap:g}",
-            )
+        _node_limit_lines(ax, caps, styles, names)
         steps_axis(ax)
         ax.set_ylabel("nodes")
         ax.set_ylim(0, max([*caps, float(pd.to_numeric(c["n_nodes"], errors="coerce").max())]) * 1.08)
         legend(fig, ax)
     ax.set_title(title(s, what))
     return fig
+
+
+def _run_sizes(ax: Any, c: pd.DataFrame, group: str, styles: dict[str, style.GroupStyle]) -> None:
+    """Each run's size as a thin step line in its group's colour, ticked (|) where it grew."""
+    for (key, _, _), run in c.groupby([group, "experiment", "seed"], sort=True):
+        ax.step(run[STEPS], run["n_nodes"], where="post", color=styles[key].color, alpha=0.45, linewidth=0.9)
+        grown = run[run["n_nodes"].diff() > 0]
+        ax.plot(
+            grown[STEPS],
+            grown["n_nodes"],
+            "|",
+            color=styles[key].color,
+            markersize=10,
+            markeredgewidth=1.5,
+            alpha=0.8,
+        )
+
+
+def _node_limit_lines(
+    ax: Any, caps: dict[float, list[str]], styles: dict[str, style.GroupStyle], names: dict[str, str]
+) -> None:
+    """Each node limit a dotted line: grey when all groups share it, else in its first group's colour."""
+    for cap, owners in caps.items():
+        shared = len(caps) == 1
+        ax.axhline(
+            cap,
+            color="#999999" if shared else styles[owners[0]].color,
+            linestyle=":",
+            linewidth=1,
+            label=f"node limit {cap:g}" if shared else f"node limit {cap:g} ({', '.join(names[k] for k in owners)})",
+            gid=f"node-limit:{cap:g}",
+        )
 
 
 def node_limits(s: pd.DataFrame, group: str, keys: list[str]) -> dict[float, list[str]]:
