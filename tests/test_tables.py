@@ -10,9 +10,11 @@ import pytest
 from scipy.stats import trim_mean
 from test_aggregate import ROOT, write_fake_run
 
+from tree_es import config
 from tree_es.experiments import load_experiments
 from tree_es.study import latex, tables
 from tree_es.study.aggregate import write_aggregates
+from tree_es.study.paper import setup_prose
 
 
 @pytest.fixture(scope="module")
@@ -197,8 +199,36 @@ def test_hyperparameter_zeros_are_named():
     # nsteps 0, max_generations 0 and growth_sigma 0 mean: the env's limit, no limit, sigma0
     assert r"\texttt{nsteps} = env limit" in tex and r"\texttt{max\_generations} = none" in tex
     assert r"\texttt{growth\_sigma} = sigma0" in tex and "env limit: the environment's own time limit" in tex
-    assert tables._hyper_value("popsize", 0) == "pycma default" and tables._hyper_value("popsize", 40) == "40"
-    assert tables._hyper_value("init_depth", 0) == "0 (one leaf)" and tables._hyper_value("init_depth", 1) == "1"
+    specs = config.specs()
+    assert (
+        tables._hyper_value(specs["popsize"], 0) == "pycma default"
+        and tables._hyper_value(specs["popsize"], 40) == "40"
+    )
+    assert tables._hyper_value(specs["init_depth"], 0) == "0 (one leaf)"
+    assert tables._hyper_value(specs["init_depth"], 1) == "1"
+    assert tables._hyper_value(specs["solve_threshold"], None) == "spec"  # JSON's null for nan
+    assert tables._hyper_value(specs["solve_threshold"], 475.0) == "475"
+
+
+def test_special_values_are_written_as_their_field_declares() -> None:
+    # each special value is declared once, on its field: the table's cell, the chapter's words
+    # and the error message (for values outside the bounds) all read it there
+    specs = config.specs()
+    for spec in specs.values():
+        for v, sp in spec.special.items():
+            if sp.cell:
+                assert tables._hyper_value(spec, v) == sp.cell
+            assert (sp.meaning in spec.allowed()) == (not spec._plain_ok(v)), spec.name
+    assert [tables._hyper_value(specs[k], 0) for k in ("nsteps", "max_generations", "growth_sigma")] == [
+        "env limit",
+        "none",
+        "sigma0",
+    ]
+    assert tables._hyper_value(specs["restart_patience"], 0) == "0"  # no cell word: the value itself
+    assert tables._hyper_value(specs["fall_penalty"], None) == "env's own"  # nan, as to_dict writes it
+    assert tables._hyper_value(specs["fall_penalty"], -10.0) == "-10"
+    frame = pd.DataFrame({"popsize": [0, 40]})
+    assert setup_prose.config_phrase(frame, "popsize", "int") == specs["popsize"].special[0].prose + " or 40"
 
 
 def test_stats_tables(results):

@@ -21,7 +21,7 @@ from functools import cache
 from typing import Any, Literal
 
 from .optimizer import Settings
-from .spec import ConfigError, Spec
+from .spec import ConfigError, Spec, Special
 
 Model = Literal["tree", "linear", "mlp"]
 Leaf = Literal["constant", "linear", "perceptron"]
@@ -101,7 +101,7 @@ def setting(
     ge: float | None = None,
     gt: float | None = None,
     le: float | None = None,
-    special: dict[Any, str] | None = None,
+    special: dict[Any, str | Special] | None = None,
     models: tuple[str, ...] | None = None,
     hyper: int | None = None,
     column: bool = True,
@@ -109,7 +109,8 @@ def setting(
 ) -> Any:
     """A TrainConfig field with its documentation and constraints in the field's metadata.
 
-    `special` names values allowed outside the bounds and what they mean (popsize 0);
+    `special` names values that mean something other than their number (popsize 0), as a
+    `Special` or just its meaning; those outside the bounds are allowed too;
     `hyper` is the field's place in the paper's hyperparameter table (None: not shown);
     `column` whether it is a column of the experiments table; `cell` how a table cell or a
     command-line value writes it, when that is not the obvious text.
@@ -119,7 +120,7 @@ def setting(
         "ge": ge,
         "gt": gt,
         "le": le,
-        "special": dict(special or {}),
+        "special": {v: sp if isinstance(sp, Special) else Special(sp) for v, sp in (special or {}).items()},
         "models": models,
         "hyper": hyper,
         "column": column,
@@ -170,6 +171,7 @@ class TrainConfig:
         1,
         ge=0,
         le=8,
+        special={0: Special("a single leaf", cell="0 (one leaf)")},
         models=TREE,
         hyper=6,
     )
@@ -215,7 +217,14 @@ class TrainConfig:
         0,
         ge=2,
         le=MAX_POPSIZE,
-        special={0: "pycma's default"},
+        special={
+            0: Special(
+                "pycma's default",
+                cell="pycma default",
+                prose=r"pycma's default (\(4 + \lfloor 3 \ln n \rfloor\) for \(n\) weights)",
+                note=r"pycma default: $4 + \lfloor 3 \ln n \rfloor$ for $n$ weights.",
+            )
+        },
         hyper=1,
     )
     sigma0: float = setting("Initial CMA-ES step size.", 0.5, ge=MIN_SIGMA, le=MAX_SIGMA, hyper=2)
@@ -263,6 +272,7 @@ class TrainConfig:
         0.0,
         ge=0,
         le=MAX_SIGMA,
+        special={0.0: Special("sigma0", cell="sigma0")},
         models=TREE,
         hyper=18,
     )
@@ -285,6 +295,13 @@ class TrainConfig:
         0,
         ge=0,
         le=MAX_NSTEPS,
+        special={
+            0: Special(
+                "the env's own time limit",
+                cell="env limit",
+                note="env limit: the environment's own time limit per episode.",
+            )
+        },
         hyper=17,
     )
     max_env_steps: int = setting(
@@ -299,6 +316,7 @@ class TrainConfig:
         0,
         ge=0,
         le=MAX_COUNT,
+        special={0: Special("no limit", cell="none")},
         hyper=11,
     )
     validate_every: int = setting(
@@ -319,7 +337,13 @@ class TrainConfig:
     solve_threshold: float = setting(
         "Score that counts as solved (nan = the env spec's reward_threshold).",
         math.nan,
-        special={math.nan: "the env spec's reward_threshold"},
+        special={
+            math.nan: Special(
+                "the env spec's reward_threshold",
+                cell="spec",
+                note=r"\texttt{solve\_threshold} spec: the environment's \texttt{reward\_threshold}.",
+            )
+        },
         hyper=15,
         cell="a number; empty = the env spec's reward_threshold",
     )
@@ -342,7 +366,7 @@ class TrainConfig:
         math.nan,
         ge=-1000,
         le=1000,
-        special={math.nan: "the environment's own"},
+        special={math.nan: Special("the environment's own", cell="env's own")},
         hyper=28,
         cell="a number; empty = the environment's own",
     )

@@ -21,6 +21,19 @@ class ConfigError(ValueError):
 
 
 @dataclass(frozen=True)
+class Special:
+    """What one special value of a setting means (popsize 0: pycma's default), written once on
+    its field and read wherever the value is shown: `meaning` in errors, docs and the schema,
+    `cell` in a table ("": the value as it is), `prose` in the chapter's LaTeX ("": the value
+    as a number) and `note`, a table note that explains the cell ("": none)."""
+
+    meaning: str
+    cell: str = ""
+    prose: str = ""
+    note: str = ""
+
+
+@dataclass(frozen=True)
 class Spec:
     """What one setting accepts, derived from its annotation and metadata.
 
@@ -38,7 +51,7 @@ class Spec:
     ge: float | None = None
     gt: float | None = None
     le: float | None = None
-    special: dict[Any, str] = dataclasses.field(default_factory=dict)
+    special: dict[Any, Special] = dataclasses.field(default_factory=dict)
     models: tuple[str, ...] | None = None  # the models it applies to (None: every model)
     hyper: int | None = None
     column: bool = True
@@ -69,7 +82,7 @@ class Spec:
         noun = "an integer" if self.kind == "int" else "a finite number"
         bounds = [f"{op} {_num(v)}" for op, v in ((">=", self.ge), (">", self.gt), ("<=", self.le)) if v is not None]
         text = noun + (" " + " and ".join(bounds) if bounds else "")
-        extra = [f"{'empty' if _isnan(v) else _num(v)} ({meaning})" for v, meaning in self.special.items()]
+        extra = [f"{'empty' if _isnan(v) else _num(v)} ({sp.meaning})" for v, sp in self._outside().items()]
         return " or ".join([*extra, text]) if extra else text
 
     # -- checks -----------------------------------------------------------------------
@@ -85,9 +98,23 @@ class Spec:
             return None
         return f"expected {self.allowed()}, got {value!r}"
 
+    def special_of(self, value: Any) -> Special | None:
+        """The special value `value` is (None counts as nan, as JSON writes it), or None."""
+        if isinstance(value, bool) or not (value is None or _is_real(value)):
+            return None
+        for v, sp in self.special.items():
+            if (_isnan(v) and (value is None or _isnan(value))) or (value is not None and value == v):
+                return sp
+        return None
+
+    def _outside(self) -> dict[Any, Special]:
+        """The special values the bounds do not admit (the ones `allowed` and the schema name)."""
+        return {v: sp for v, sp in self.special.items() if not self._plain_ok(v)}
+
     def _ok(self, value: Any) -> bool:
-        if any(_same(value, v) for v in self.special):
-            return True
+        return any(_same(value, v) for v in self.special) or self._plain_ok(value)
+
+    def _plain_ok(self, value: Any) -> bool:
         kind = self.kind
         if kind == "choice":
             return isinstance(value, str) and value in self.choices
@@ -204,10 +231,11 @@ class Spec:
             for key, value in (("minimum", self.ge), ("exclusiveMinimum", self.gt), ("maximum", self.le)):
                 if value is not None:
                     prop[key] = value
-            specials = [v for v in self.special if not _isnan(v)]
-            if specials or any(_isnan(v) for v in self.special):
+            outside = self._outside()
+            specials = [v for v in outside if not _isnan(v)]
+            if specials or any(_isnan(v) for v in outside):
                 alternatives = [{"const": v} for v in specials]
-                if any(_isnan(v) for v in self.special):
+                if any(_isnan(v) for v in outside):
                     alternatives.append({"type": "null"})
                 prop = {"anyOf": [*alternatives, prop]}
         text = self.doc + (f" In the table: {self.cell}." if self.cell else "")

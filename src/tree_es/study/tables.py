@@ -24,6 +24,7 @@ import pandas as pd
 
 from .. import config
 from ..experiments import Experiment, env_display
+from ..spec import Spec
 from . import anchors as random_anchors
 from . import budget, growth, primary, stats
 from .aggregate import group_column, groups_in_order, main_runs, read_missing
@@ -216,23 +217,13 @@ def results_markdown(
     return "\n".join(lines)
 
 
-ZERO_CELLS = {
-    "popsize": ("pycma default", r"pycma default: $4 + \lfloor 3 \ln n \rfloor$ for $n$ weights."),
-    "nsteps": ("env limit", "env limit: the environment's own time limit per episode."),
-    "max_generations": ("none", None),
-    "growth_sigma": ("sigma0", None),
-    "init_depth": ("0 (one leaf)", None),
-}
-"""Fields whose 0 means something else: the cell's word and the note that explains it."""
-
-
-def _hyper_value(key: str, value: Any) -> str:
-    if key in ZERO_CELLS and value == 0 and not isinstance(value, bool):
-        return ZERO_CELLS[key][0]
+def _hyper_value(spec: Spec, value: Any) -> str:
+    key = spec.name
+    special = spec.special_of(value)  # the word its field gives the cell, if any
+    if special is not None and special.cell:
+        return special.cell
     if key in ("hidden", "wrappers"):
         return ",".join(map(str, value)) or "none"
-    if key == "solve_threshold":
-        return "spec" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:g}"
     if key == "max_env_steps":
         return cell_steps(value)
     if isinstance(value, bool):
@@ -249,6 +240,7 @@ def hyperparameter_frame(experiments: Sequence[Experiment]) -> pd.DataFrame:
     marks a field the row's model does not use (`tree_es.config.applies`).
     """
     rows = []
+    specs = config.specs()
     for e in experiments:
         cfg = e.config.to_dict()
         row = {
@@ -258,7 +250,7 @@ def hyperparameter_frame(experiments: Sequence[Experiment]) -> pd.DataFrame:
             "seeds": str(e.seeds),
         }
         for key in config.hyperparameters():
-            row[key] = _hyper_value(key, cfg[key]) if config.applies(key, e.config.model) else "--"
+            row[key] = _hyper_value(specs[key], cfg[key]) if config.applies(key, e.config.model) else "--"
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -310,9 +302,8 @@ def hyperparameter_latex(experiments: Sequence[Experiment], source: str) -> str:
         notes.append(
             "All experiments: " + ", ".join(f"{texttt(c)} = {tex_escape(next(iter(used[c])))}" for c in constant) + "."
         )
-    if "spec" in used["solve_threshold"]:
-        notes.append(r"\texttt{solve\_threshold} spec: the environment's \texttt{reward\_threshold}.")
-    notes += [note for key, (word, note) in ZERO_CELLS.items() if note and word in used.get(key, ())]
+    specs = config.specs()
+    notes += [sp.note for c in columns for sp in specs[c].special.values() if sp.note and sp.cell in used[c]]
     notes.append(r"--: not used by the model.")
     return "\n".join([*lines, r"\par\noindent{\footnotesize " + " ".join(notes) + "}", "}"]) + "\n"
 

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 
 import pandas as pd
 
+from ...config import specs
 from ..latex import MISSING, fmt_int, fmt_seeds, fmt_steps, join, tex_escape, textsf, texttt
 from .data import as_bool, column, labels_in_order
 
@@ -24,10 +25,6 @@ RESTART_PHRASES = {
     "warm": "CMA-ES continues from the grown weight vector with the step size and covariance "
     "it had learned, the copied nodes inheriting those of the leaf they copy",
 }
-SPECIAL_VALUES = {"popsize": {0: r"pycma's default (\(4 + \lfloor 3 \ln n \rfloor\) for \(n\) weights)"}}
-"""Config values that are not numbers of their kind, and how the prose names them."""
-
-
 def time_spent(total: str, median: str, longest: str, worker_time: str | None) -> str:
     """The runs' time as a clause: wall time summed over runs, and worker time only where some
     run used more than one worker (wall time times workers; no CPU time is recorded)."""
@@ -126,8 +123,8 @@ def config_phrase(frame: pd.DataFrame, name: str, kind: str) -> str:
     x = pd.to_numeric(values, errors="coerce").dropna()
     if x.empty:
         return MISSING
-    special = SPECIAL_VALUES.get(name, {})
-    words = [special[v] for v in sorted(special) if (x == v).any()]
+    special = {v: sp.prose for v, sp in specs()[name].special.items() if sp.prose} if name in specs() else {}
+    words = [special[v] for v in sorted(special) if (x == v).any()]  # the words its field gives them
     x = x[~x.isin(list(special))]
 
     def one(v: float) -> str:
