@@ -55,6 +55,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--commit", action="store_true", help="git add and commit each finished run folder")
     p.add_argument("--only", nargs="*", default=None, help="experiment names to run (default: all)")
+    p.add_argument(
+        "--by-seed",
+        action="store_true",
+        help="run seed by seed (every row's first seed, then every row's second, ...), so that a "
+        "stopped session leaves whole seeds rather than whole rows",
+    )
     args = p.parse_args(argv)
     runs = []
     for e in load_experiments(args.table):
@@ -64,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             folder = args.out / name / f"seed{seed}"
             if not (folder / "run.json").exists():
                 runs.append((e.run_config(seed), folder))
+    if args.by_seed:  # a stable sort: rows keep their table order within a seed
+        runs.sort(key=lambda item: item[0].seed)
     work = args.out / ".work"
     work.mkdir(parents=True, exist_ok=True)
 
