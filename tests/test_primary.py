@@ -162,6 +162,15 @@ def test_power_under_no_effect_is_at_most_the_level():
     assert result.power <= 0.05 + 3 * result.se
 
 
+def test_power_with_random_splits_estimates_the_exact_tests_power():
+    # the same simulated studies tested by 5,000 random splits instead of all 184,756 (10 vs 10):
+    # the two power estimates differ only where a study's p lies near the level
+    a, b = power.normal_samples(1.5, seed=3)
+    exact = power.permutation_power(a, b, 10, 10, 0.0125, studies=60, seed=4)
+    drawn = power.permutation_power(a, b, 10, 10, 0.0125, studies=60, seed=4, max_exact=0, draws=5000)
+    assert drawn.studies == exact.studies == 60 and abs(drawn.power - exact.power) <= 3 / 60
+
+
 def test_count_power_by_hand():
     assert power.count_power(1.0, 0.0, 5, 5).power == pytest.approx(1.0)
     assert power.count_power(1.0, 0.0, 3, 3, 0.05, "two-sided").power == 0.0  # smallest p 0.1

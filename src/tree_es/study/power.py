@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from scipy.stats import binom
 
 from .primary import count_p
-from .significance import min_p_value, permutation_test
+from .significance import MAX_EXACT, MONTE_CARLO, min_p_value, permutation_test
 
 
 @dataclass(frozen=True)
@@ -60,10 +60,15 @@ def permutation_power(
     shift: float = 0.0,
     studies: int = 2000,
     seed: int = 0,
+    max_exact: int = MAX_EXACT,
+    draws: int = MONTE_CARLO,
 ) -> Power:
     """Power of the exact permutation test (difference of means) with n_a vs n_b runs, by
     simulating `studies` studies from the pilot scores (runs drawn with replacement; `shift`
-    added to a's). Zero without simulating when no outcome of n_a vs n_b runs reaches `level`."""
+    added to a's). Zero without simulating when no outcome of n_a vs n_b runs reaches `level`.
+    Each simulated study's test enumerates its splits up to `max_exact` of them and otherwise
+    draws `draws` (`significance.permutation_test`); max_exact=0 trades the exact p of a
+    study for speed (about 25x at 10 runs per arm, 5,000 draws), not the registered test's."""
     a, b = np.asarray(pilot_a, dtype=float).ravel(), np.asarray(pilot_b, dtype=float).ravel()
     if not (a.size and b.size):
         raise ValueError("pilot_a and pilot_b need at least one score each")
@@ -74,7 +79,7 @@ def permutation_power(
     for _ in range(studies):
         x = rng.choice(a, n_a) + shift
         y = rng.choice(b, n_b)
-        hits += permutation_test(x, y, alternative, "mean").p <= level
+        hits += permutation_test(x, y, alternative, "mean", max_exact, draws).p <= level
     power = hits / studies
     return Power(power, math.sqrt(power * (1 - power) / studies), studies)
 
