@@ -135,7 +135,11 @@ def test_sigterm_mid_generation_checkpoints_fast_and_resumes_identically(tmp_pat
     took = time.time() - sent
     err = proc.stderr.read().decode()  # type: ignore[union-attr]
     assert rc == 130, err
-    assert took < 5, f"exit took {took:.1f} s"
+    # the generation under way is abandoned, not finished: the exit takes less than the
+    # reference run's generation 2 did (or 5 s, where a loaded machine makes both slow)
+    ref_log = (ref / "log.csv").read_text().splitlines()
+    walls = [float(line.split(",")[ref_log[0].split(",").index("wall_s")]) for line in ref_log[1:3]]
+    assert took < max(5.0, walls[1] - walls[0]), f"exit took {took:.1f} s, a generation {walls[1] - walls[0]:.1f} s"
     assert "after generation 1" in err, err
     assert _train(run).wait(timeout=300) == 0
     same_run(ref, run)
