@@ -53,9 +53,9 @@ from tree_es.config import TrainConfig
 from tree_es.fitness import Evaluator, episode_seeds
 from tree_es.modelfile import load_model
 from tree_es.policy import make_env
+from tree_es.runners import RowSource
 from tree_es.runners.envpool import step_calls
 from tree_es.runners.gym import GymRunner
-from tree_es.runners.lockstep import RowSource
 from tree_es.tree import Tree
 
 TARGETS = {
@@ -359,34 +359,16 @@ def _envpool_actions(runner: Any, layout: Any, W: np.ndarray, seeds: np.ndarray)
     return pools
 
 
-def _replay_plan(runner: Any, pools: PoolLog) -> list[tuple[np.ndarray, list, list]]:
-    """`pools` with each step's message for envpool's flat `_send` built beforehand (as the
-    runner's loop in C sends it: [ids, ids, actions]; empty where the pool has no flat calls)."""
-    send, _ = step_calls(runner.make_pool(pools[0][0]))
-    raw = getattr(send, "raw", None)
-    plan = []
-    for pool_seeds, log in pools:
-        msgs = [] if raw is None else [([ids, ids, np.ascontiguousarray(a, dtype=raw[3])],) for ids, a in log]
-        plan.append((pool_seeds, log, msgs))
-    return plan
-
-
-def _replay_pools(runner: Any, plan: list[tuple[np.ndarray, list, list]]) -> None:
+def _replay_pools(runner: Any, pools: PoolLog) -> None:
     """The recorded steps again, no policy: the same pools in flight together, each sent its
-    next recorded actions as soon as its previous step is back (the runner's order). Through
-    envpool's flat calls where the runner's loop in C (`_step.run`) makes them, with the
-    messages of `_replay_plan`, so that this loop's own cost per step (a Python iteration) is
-    no more than the runner's."""
+    next recorded actions through the runner's own pool calls (`step_calls`) as soon as its
+    previous step is back (the runner's order)."""
     lanes = []
-    for pool_seeds, log, msgs in plan:
+    for pool_seeds, log in pools:
         pool = runner.make_pool(pool_seeds)
         pool.reset()
         send, recv = step_calls(pool)
-        raw = getattr(send, "raw", None)
-        if raw is None or not msgs:
-            lanes.append((send, recv, iter(log)))
-        else:
-            lanes.append((raw[0], raw[1], iter(msgs)))
+        lanes.append((send, recv, iter(log)))
     live = []
     for lane in lanes:
         send, _, steps = lane
@@ -410,8 +392,7 @@ def bench_envpool(
 
     Also times envpool stepping the same episodes with no policy at all (its recorded actions
     replayed into fresh pools with the same seeds, the same pools in flight together, through
-    the runner's own pool calls, `runners.envpool.step_calls`, and the flat ones where the
-    runner's loop in C makes those): gymnasium's time over that is the speedup a free policy
+    the runner's own pool calls, `runners.envpool.step_calls`): gymnasium's time over that is the speedup a free policy
     would give, the ceiling of the generation speedup, and that time over the full envpool
     generation's, timed side by side, is the share of the generation the simulator itself
     takes (1 = the policy and the lockstep bookkeeping cost nothing).
@@ -433,10 +414,10 @@ def bench_envpool(
         run(e, "e")
         t_g, t_e, ratio = median_pair(lambda: run(g, "g"), lambda: run(e, "e"), repeats)
         runner = e.runner
-        plan = _replay_plan(runner, _envpool_actions(runner, layout, row_w, row_s))
+        pools = _envpool_actions(runner, layout, row_w, row_s)
 
         def replay() -> None:
-            _replay_pools(runner, plan)
+            _replay_pools(runner, pools)
 
         replay()  # warm-up
         _, t_free, ceiling = median_pair(lambda: run(g, "g"), replay, repeats)
@@ -598,6 +579,68 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _policy_section(args: argparse.Namespace, nsteps: int) -> list[Figure]:
+    print(
+        "\n## 1. raw env stepping (recorded actions, no policy) vs full fitness evaluation, 15-node "
+        "linear-leaf trees (CPU time)"
+    )
+    figures = []
+    for env_id in [e for e in args.envs.split(",") if e]:
+        ratio, line = bench_policy(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
+        print(line, flush=True)
+        figures.append(Figure(f"policy: full / raw steps/s, {env_id}", ratio, TARGETS["policy"]))
+        if env_id == "LunarLander-v3":  # a later generation too: longer, more even episodes
+            ratio, line = bench_policy(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed, True)
+            print(line, flush=True)
+            figures.append(Figure(f"policy: full / raw steps/s, {env_id} trained", ratio, TARGETS["policy"]))
+    return figures
+
+
+def _workers_section(args: argparse.Namespace, nsteps: int) -> list[Figure]:
+    print("\n## 2. one worker vs two workers")
+    ceiling, line = machine_ceiling(args.repeats)
+    print(line, flush=True)
+    figures = []
+    for env_id in [e for e in args.workers_envs.split(",") if e]:
+        ratio, line = bench_workers(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
+        print(line, flush=True)
+        note = f"two processes of pure CPU work on this machine: {ceiling:.2f}"
+        figures.append(Figure(f"workers: 2 vs 1 speedup, {env_id}", ratio, TARGETS["workers"], note=note))
+    return figures
+
+
+def _envpool_section(args: argparse.Namespace, nsteps: int) -> list[Figure]:
+    print("\n## 3. gymnasium vs envpool (1 process each; envpool with one thread per core)")
+    figures = []
+    for env_id in [e for e in args.envpool_envs.split(",") if e]:
+        ratio, ceiling, share, line = bench_envpool(
+            env_id, args.population, args.episodes, args.repeats, nsteps, args.seed
+        )
+        print(line, flush=True)
+        if env_id == "LunarLander-v3" or ratio is None:
+            note = "envpool not installed" if ratio is None else f"with no policy at all: {ceiling:.2f}"
+            figures.append(Figure(f"envpool: generation speedup, {env_id}", ratio, TARGETS["envpool"], note=note))
+        if share is not None:
+            figures.append(
+                Figure(f"envpool: no-policy / full generation time, {env_id}", share, TARGETS["envpool_policy"])
+            )
+        if ratio is None:
+            break
+    return figures
+
+
+def _cma_section(args: argparse.Namespace, nsteps: int) -> list[Figure]:
+    print("\n## 4. CMA-ES ask + tell at the largest tree")
+    figs, lines = bench_cma(
+        "BipedalWalker-v3", args.max_nodes, args.cma_episodes, args.cma_generations, nsteps, args.seed
+    )
+    print(lines, flush=True)
+    return figs
+
+
+SECTIONS = {"policy": _policy_section, "workers": _workers_section, "envpool": _envpool_section, "cma": _cma_section}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print the report; returns 0 (the figures are informative)."""
     args = build_parser().parse_args(argv)
@@ -622,62 +665,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{', QUICK mode (figures meaningless)' if args.quick else ''}"
     )
     figures: list[Figure] = []
-    envs = [e for e in args.envs.split(",") if e]
-
-    if "policy" not in skip:
-        print(
-            "\n## 1. raw env stepping (recorded actions, no policy) vs full fitness evaluation, 15-node "
-            "linear-leaf trees (CPU time)"
-        )
-        for env_id in envs:
-            ratio, line = bench_policy(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
-            print(line, flush=True)
-            figures.append(Figure(f"policy: full / raw steps/s, {env_id}", ratio, TARGETS["policy"]))
-            if env_id == "LunarLander-v3":  # a later generation too: longer, more even episodes
-                ratio, line = bench_policy(
-                    env_id, args.population, args.episodes, args.repeats, nsteps, args.seed, True
-                )
-                print(line, flush=True)
-                figures.append(Figure(f"policy: full / raw steps/s, {env_id} trained", ratio, TARGETS["policy"]))
-    if "workers" not in skip:
-        print("\n## 2. one worker vs two workers")
-        ceiling, line = machine_ceiling(args.repeats)
-        print(line, flush=True)
-        for env_id in [e for e in args.workers_envs.split(",") if e]:
-            ratio, line = bench_workers(env_id, args.population, args.episodes, args.repeats, nsteps, args.seed)
-            print(line, flush=True)
-            figures.append(
-                Figure(
-                    f"workers: 2 vs 1 speedup, {env_id}",
-                    ratio,
-                    TARGETS["workers"],
-                    note=f"two processes of pure CPU work on this machine: {ceiling:.2f}",
-                )
-            )
-    if "envpool" not in skip:
-        print("\n## 3. gymnasium vs envpool (1 process each; envpool with one thread per core)")
-        for env_id in [e for e in args.envpool_envs.split(",") if e]:
-            ratio, ceiling, share, line = bench_envpool(
-                env_id, args.population, args.episodes, args.repeats, nsteps, args.seed
-            )
-            print(line, flush=True)
-            if env_id == "LunarLander-v3" or ratio is None:
-                note = "envpool not installed" if ratio is None else f"with no policy at all: {ceiling:.2f}"
-                figures.append(Figure(f"envpool: generation speedup, {env_id}", ratio, TARGETS["envpool"], note=note))
-            if share is not None:
-                figures.append(
-                    Figure(f"envpool: no-policy / full generation time, {env_id}", share, TARGETS["envpool_policy"])
-                )
-            if ratio is None:
-                break
-    if "cma" not in skip:
-        print("\n## 4. CMA-ES ask + tell at the largest tree")
-        figs, lines = bench_cma(
-            "BipedalWalker-v3", args.max_nodes, args.cma_episodes, args.cma_generations, nsteps, args.seed
-        )
-        print(lines, flush=True)
-        figures.extend(figs)
-
+    for name, section in SECTIONS.items():
+        if name not in skip:
+            figures += section(args, nsteps)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\n## summary (load average {load:.2f} at the end)")
     for f in figures:

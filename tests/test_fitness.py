@@ -179,7 +179,7 @@ def _cartpole_adapter() -> object:
 
 
 def test_control_counts_steps_against_its_limit() -> None:
-    from tree_es.runners.lockstep import Aborted, Control
+    from tree_es.runners import Aborted, Control
 
     c = Control()  # the multiprocessing module's shared values when no context is given
     c.tick(10**9)  # a fresh control has no limit
@@ -206,7 +206,7 @@ def test_control_counts_steps_against_its_limit() -> None:
 def test_row_source_hands_out_each_row_once_in_order() -> None:
     import multiprocessing
 
-    from tree_es.runners.lockstep import RowSource
+    from tree_es.runners import RowSource
 
     assert RowSource(5).target == 5 and RowSource(5, 2).target == 2
     assert RowSource(5, 1).target == 1 and RowSource(5, 0).target == 1
@@ -227,7 +227,7 @@ def test_row_source_hands_out_each_row_once_in_order() -> None:
 def test_row_source_hands_out_episode_major() -> None:
     import multiprocessing
 
-    from tree_es.runners.lockstep import RowSource
+    from tree_es.runners import RowSource
 
     # 3 individuals x 2 episodes: row k = individual k // 2 on seed k % 2
     s = RowSource(6, 2, episodes=2)
@@ -241,7 +241,7 @@ def test_row_source_hands_out_episode_major() -> None:
 
 
 def test_episodes_obs_moments_need_both_sums() -> None:
-    from tree_es.runners.lockstep import Episodes
+    from tree_es.runners import Episodes
 
     ep = Episodes(np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(2, bool), None, np.ones((2, 3)), None)
     assert ep.obs_moments() is None
@@ -375,7 +375,7 @@ def test_lockstep_twin_books_its_own_rows_into_the_same_results() -> None:
     a.end_step(o, np.array([1.0, 2.0]), [])
     b = a.twin()
     assert b.t == 0 and b.live.size == 0 and b.ret.size == 0 and b.start.size == 0 and b.policy is None
-    assert b._live_counts.shape == (0, layout.n_nodes) and b._live_sum.shape == (0, 4) and b._live_sq.shape == (0, 4)
+    assert b.live_counts.shape == (0, layout.n_nodes) and b.live_sum.shape == (0, 4) and b.live_sq.shape == (0, 4)
     assert a.t == 1 and a.live.tolist() == [0, 1] and a.ret.tolist() == [1.0, 2.0]
     b.join(np.array([2]))
     p = np.random.default_rng(8).normal(size=(1, 4))
@@ -485,7 +485,7 @@ def test_gym_runner_wrappers_and_mlp_follow_the_plain_loop() -> None:
 
 
 def test_gym_runner_keeps_target_rows_live_and_reuses_its_envs() -> None:
-    from tree_es.runners.lockstep import RowSource
+    from tree_es.runners import RowSource
 
     runner = GymRunner("CartPole-v1", {})
     assert runner.fresh is False and len(runner.envs) == 1
@@ -516,7 +516,7 @@ def test_only_envs_that_keep_their_world_get_a_fresh_env_per_episode() -> None:
 def test_fitness_of_infinite_returns_warns_of_nothing() -> None:
     import warnings
 
-    from tree_es.runners.lockstep import Episodes
+    from tree_es.runners import Episodes
 
     ep = Episodes(
         np.array([[np.inf, -np.inf], [1.0, 2.0]]),
@@ -532,7 +532,7 @@ def test_fitness_of_infinite_returns_warns_of_nothing() -> None:
 
 def test_merge_takes_each_row_from_the_process_that_ran_it() -> None:
     from tree_es.fitness import _merge
-    from tree_es.runners.lockstep import Episodes
+    from tree_es.runners import Episodes
 
     def part(rows: list[int], scale: float) -> tuple[np.ndarray, Episodes]:
         K = 4
@@ -658,7 +658,7 @@ def test_worker_share_runs_the_rows_left_on_the_shared_counter(monkeypatch: pyte
 
     from tree_es import fitness as fit
     from tree_es.fitness import Aborted, _worker_share
-    from tree_es.runners.lockstep import Control
+    from tree_es.runners import Control
 
     layout, W = _population(4, 2, 2, seed=7)
     seeds = np.array([41, 42])
@@ -691,7 +691,7 @@ def test_worker_init_builds_the_workers_runner_and_ignores_signals(monkeypatch: 
     import signal
 
     from tree_es import fitness as fit
-    from tree_es.runners.lockstep import Control
+    from tree_es.runners import Control
 
     monkeypatch.setattr(fit, "_WORKER_RUNNER", None)
     monkeypatch.setattr(fit, "_WORKER_COUNTER", None)

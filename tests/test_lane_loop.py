@@ -1,12 +1,12 @@
-"""The envpool lanes' loop in C (`_step.run`, `runners.envpool._run_in_c`) runs the Python loop's
-steps bit for bit.
+"""The envpool runner's lanes (two groups of rows in flight, each its own lockstep) give the same
+results with the compiled step and with the numpy reference, on fake pools.
 
 The pools here are fakes with envpool's flat calls (`_send`, `_recv`, its state and action
 keys): their episodes are a deterministic function of each env's seed and actions, they can
 put a NaN into a chosen observation or answer a step in another order, and they fail a test
-that receives a step nobody sent (a real pool would hang). So every way out of the kernel's
-loop (rows ending, the step limit, non-finite values, reordered answers, a stop, a step
-budget) is compared with the Python loop and with the numpy path, with no envpool installed.
+that receives a step nobody sent (a real pool would hang). So every way a step is booked (rows
+ending, the step limit, non-finite values, reordered answers, a stop, a step budget) is
+compared between the compiled step and numpy, with no envpool installed.
 """
 
 from __future__ import annotations
@@ -18,14 +18,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tree_es import compiled
 from tree_es.compiled import TreeLayout
 from tree_es.runners import envpool as backend
-from tree_es.runners import lockstep
+from tree_es.runners import episodes, lockstep
 from tree_es.runners.base import Runner
 from tree_es.tree import Tree
 
-needs_kernel = pytest.mark.skipif(compiled.kernel is None, reason="the C step kernel is not built")
+needs_kernel = pytest.mark.skipif(lockstep.kernel is None, reason="the C step kernel is not built")
 
 
 class FakePool:
@@ -106,12 +105,12 @@ def _population(discrete: bool, leaf: str, P: int = 7, E: int = 3) -> tuple[Tree
     return TreeLayout.of(tree), np.repeat(W, 1, axis=0)[np.arange(P * E) // E], seeds
 
 
-def _run(runner: FakeRunner, leaf: str = "linear", P: int = 7, E: int = 3) -> lockstep.Episodes:
+def _run(runner: FakeRunner, leaf: str = "linear", P: int = 7, E: int = 3) -> episodes.Episodes:
     layout, W, seeds = _population(runner.discrete, leaf, P, E)
     return runner.run(layout, W, seeds, count=True, collect=True)
 
 
-def _same(a: lockstep.Episodes, b: lockstep.Episodes) -> None:
+def _same(a: episodes.Episodes, b: episodes.Episodes) -> None:
     for field in ("returns", "lengths", "nonfinite", "counts", "obs_sum", "obs_sq"):
         x, y = np.asarray(getattr(a, field)), np.asarray(getattr(b, field))
         assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), field
@@ -127,25 +126,30 @@ CASES = [
 ]
 
 
-@needs_kernel
-@pytest.mark.parametrize(("discrete", "nsteps", "nan", "reorder"), CASES)
-def test_the_kernel_loop_equals_the_python_loop_and_numpy(
-    discrete: bool, nsteps: int, nan: set, reorder: set, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Every field of a whole evaluation (returns, lengths, non-finite flags, visits, observation
-    sums) in every way the loop can leave the kernel, and no step left in flight."""
+def _both(monkeypatch: pytest.MonkeyPatch, make: Any, **kw: Any) -> list[episodes.Episodes]:
+    """The evaluation `_run(make(), **kw)` with the compiled step and with numpy (equal), each
+    leaving no step in flight."""
     runs = []
-    for in_c, built in [(True, True), (False, True), (False, False)]:
+    for built in (True, False):
         with monkeypatch.context() as m:
-            m.setattr(backend, "LOOP_IN_C", in_c)
             if not built:
-                for module in (compiled, lockstep, backend):
-                    m.setattr(module, "kernel", None)
-            runner = FakeRunner(discrete, nsteps, nan, reorder)
-            runs.append(_run(runner))
+                m.setattr(lockstep, "kernel", None)
+            runner = make()
+            runs.append(_run(runner, **kw))
             assert runner.pools and all(p.sent is None for p in runner.pools)
     _same(runs[0], runs[1])
-    _same(runs[0], runs[2])
+    return runs
+
+
+@needs_kernel
+@pytest.mark.parametrize(("discrete", "nsteps", "nan", "reorder"), CASES)
+@pytest.mark.parametrize("leaf", ["constant", "linear", "perceptron"])
+def test_the_compiled_step_equals_numpy(
+    discrete: bool, nsteps: int, nan: set, reorder: set, leaf: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every field of a whole evaluation (returns, lengths, non-finite flags, visits, observation
+    sums) in every way a step is booked, for every leaf type."""
+    runs = _both(monkeypatch, lambda: FakeRunner(discrete, nsteps, nan, reorder), leaf=leaf)
     if nan:
         assert runs[0].nonfinite.any()
     if nsteps:
@@ -153,55 +157,45 @@ def test_the_kernel_loop_equals_the_python_loop_and_numpy(
 
 
 @needs_kernel
-def test_the_kernel_loop_takes_the_steps(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With nothing to go the long way, no lane steps in Python: the loop in C took every step
-    (and both lanes: the rows are split into two pools)."""
-    calls: list[int] = []
-    step = backend._Lane.step
-    monkeypatch.setattr(backend._Lane, "step", lambda lane: calls.append(1) or step(lane))
-    runner = FakeRunner(False)
+def test_the_compiled_step_books_every_step_of_a_tree(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the kernel built, no step of a tree is booked or acted on in numpy, in both lanes
+    (the rows are split into two pools), a reordered answer, NaNs and the step limit included."""
+
+    def refuse(*args: Any) -> None:
+        raise AssertionError("numpy path taken")
+
+    monkeypatch.setattr(lockstep.Lockstep, "_book_numpy", refuse)
+    monkeypatch.setattr(lockstep.Lockstep, "_actions_numpy", refuse)
+    runner = FakeRunner(False, 9, {(8, 2)}, {2})
     ep = _run(runner)
-    assert not calls and len(runner.pools) == backend.LANES and (ep.lengths > 0).all()
-    runner = FakeRunner(False, reorder={2})
-    _run(runner)
-    assert calls == []  # a reordered answer is booked the long way in `_run_in_c`, then back to C
+    assert len(runner.pools) == backend.LANES and (ep.lengths > 0).all() and ep.nonfinite.any()
 
 
 @needs_kernel
 @pytest.mark.parametrize("P", [1, 2])
 def test_one_lane_and_one_row(P: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """Fewer rows than two lanes need (`LANE_MIN_ROWS` each): one pool, and one row alone."""
-    runs = []
-    for in_c in (True, False):
-        monkeypatch.setattr(backend, "LOOP_IN_C", in_c)
-        runner = FakeRunner(False, 0, {(8, 2)})
-        runs.append(_run(runner, P=P, E=3 if P == 2 else 1))
-        assert len(runner.pools) == 1 and runner.pools[0].sent is None
-    _same(runs[0], runs[1])
+    runners: list[FakeRunner] = []
+
+    def make() -> FakeRunner:
+        runners.append(FakeRunner(False, 0, {(8, 2)}))
+        return runners[-1]
+
+    _both(monkeypatch, make, P=P, E=3 if P == 2 else 1)
+    assert all(len(r.pools) == 1 for r in runners)
 
 
-@needs_kernel
-def test_perceptron_leaves_stay_in_python(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A model the kernel does not step (perceptron leaves: numpy's sigmoid) keeps the Python loop."""
-    calls: list[int] = []
-    step = backend._Lane.step
-    monkeypatch.setattr(backend._Lane, "step", lambda lane: calls.append(1) or step(lane))
-    _run(FakeRunner(True), leaf="perceptron")
-    assert calls
-
-
-@needs_kernel
 @pytest.mark.parametrize("why", ["signal", "budget"])
-def test_the_kernel_loop_aborts_and_leaves_no_step_in_flight(why: str) -> None:
-    """A stop or a passed step budget inside the loop raises Aborted with that reason; every
-    pool's step in flight is collected, and the next evaluation is the same as a fresh one."""
+def test_an_abort_leaves_no_step_in_flight(why: str) -> None:
+    """A stop or a passed step budget raises Aborted with that reason; every pool's step in
+    flight is collected, and the next evaluation is the same as a fresh one."""
     runner = FakeRunner(True)
-    runner.control = lockstep.Control()
+    runner.control = episodes.Control()
     if why == "signal":
         runner.control.stop()
     else:
         runner.control.begin(limit=40)
-    with pytest.raises(lockstep.Aborted, match=why):
+    with pytest.raises(episodes.Aborted, match=why):
         _run(runner)
     assert all(p.sent is None for p in runner.pools)
     runner.control.clear()

@@ -1,30 +1,46 @@
-"""The C step kernel (src/tree_es/_step.c) gives the numpy path's results bit for bit.
+"""The compiled lockstep step (src/tree_es/_step.c, `_step.Population`) gives the numpy
+reference's results bit for bit.
 
-Each test runs the kernel and the numpy code it replaces (`compiled.kernel` set to None) on
-the same values and compares the bytes: sums in numpy's order, the walk of Algorithm 2, node
-visits, the argmax and clip maps, the returns and finiteness of a step, observation moments,
-and whole evaluations on the gymnasium and envpool runners.
+Each test runs two locksteps on the same values, one with the compiled step and one with
+numpy (`Lockstep.compiled` off), and compares the bytes: sums in numpy's order, the walk of
+Algorithm 2, node visits, observation sums, the argmax and clip maps, and the booking of steps
+(returns, rows ending by done, non-finite values and the step limit, their results, the rows
+that go on moved to the front of every live array, the tree's weights included), then whole
+evaluations on the gymnasium and envpool runners.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tree_es import compiled
-from tree_es.compiled import ARGMAX, CLIP, RAW, BatchedTree, TreeLayout
+from tree_es.compiled import TreeLayout
 from tree_es.fitness import Evaluator, episode_seeds
 from tree_es.functions import FUNCTIONS
+from tree_es.policy import Adapter
 from tree_es.runners import lockstep
+from tree_es.runners.episodes import Control
 from tree_es.tree import Tree
 
-kernel = compiled.kernel
+kernel = lockstep.kernel
 needs_kernel = pytest.mark.skipif(kernel is None, reason="the C step kernel is not built (no compiler at install)")
 
+#: how actions leave the lockstep: Python ints, int32, float32 clipped, float64 outputs mapped
+KINDS = ("listed", "int32", "clip", "int64", "float64")
+RESULTS = ("returns", "lengths", "nonfinite", "counts", "obs_sum", "obs_sq")
+LIVE = ("live", "ret", "start", "live_counts", "live_sum", "live_sq")
 
-def same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
+
+def same_bytes(a: Any, b: Any) -> bool:
+    if isinstance(a, list) or isinstance(b, list):
+        return type(a) is type(b) and a == b
+    if a is None or b is None:
+        return a is b
     a, b = np.asarray(a), np.asarray(b)
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
@@ -32,16 +48,42 @@ def same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
 @needs_kernel
 def test_sum_in_numpys_order() -> None:
     """0.0 plus numpy's pairwise sum (8 accumulators up to 128 terms, halves beyond), on terms
-    spread over 16 orders of magnitude so that any other order of additions shows."""
+    spread over 16 orders of magnitude so that any other order of additions shows: a one-leaf
+    linear tree on inputs of 1.0 and a zero bias outputs the sum of its coefficients."""
     rng = np.random.default_rng(0)
     for d in [*range(1, 40), 63, 64, 65, 127, 128, 129, 255, 256, 300, 1000]:
-        x = rng.standard_normal((50, d)) * 10.0 ** rng.uniform(-8, 8, size=(50, d))
-        ref = np.add.reduce(x, -1)
-        got = np.array([kernel.np_sum(d, np.ascontiguousarray(row)) for row in x])
-        assert same_bytes(got, ref), d
-    assert (
-        str(kernel.np_sum(3, np.array([-0.0, -0.0, -0.0]))) == "0.0" == str(np.add.reduce(np.full((1, 3), -0.0), -1)[0])
-    )
+        layout = TreeLayout.of(Tree.complete(0, d, 1, "linear", rng))
+        W = rng.standard_normal((50, d + 1)) * 10.0 ** rng.uniform(-8, 8, size=(50, d + 1))
+        W[:, -1] = 0.0
+        W[0, :-1] = -0.0  # a sum of negative zeros is +0.0, as numpy's
+        a, b = _pair(layout, W, "float64")
+        X = np.ones((50, d))
+        a.actions(X)  # builds the population
+        got = np.empty((50, 1))
+        a.population.act(X, X, got)  # the raw outputs
+        b.actions(X)
+        assert same_bytes(got, b.policy.forward(X)), d
+        assert same_bytes(got[:, 0], np.add.reduce(W[:, :-1], -1) + W[:, -1]), d
+    assert str(got[0, 0]) == "0.0"
+
+
+def _pair(
+    layout: TreeLayout, W: np.ndarray, kind: str, scaling: str = "none", nsteps: int = 0, leaf: str = "linear"
+) -> tuple[lockstep.Lockstep, lockstep.Lockstep]:
+    """Two locksteps over the same rows, visits and observation sums kept: compiled and numpy."""
+    n_in, n_out = layout.n_inputs, layout.n_outputs
+    obs_space = gym.spaces.Box(-2.0, 2.0, (n_in,), np.float64)
+    discrete = kind in ("listed", "int32", "int64")
+    act_space = gym.spaces.Discrete(n_out) if discrete else gym.spaces.Box(-0.5, 0.7, (n_out,), np.float32)
+    adapter = Adapter.for_spaces("Test-v0", obs_space, act_space, leaf, scaling)
+    act_dtype = {"listed": np.int64, "int32": np.int32, "int64": np.int64, "clip": np.float32}.get(kind, np.float64)
+    pair = []
+    for compiled in (True, False):
+        lock = lockstep.Lockstep(layout, W, adapter, act_dtype, True, nsteps, kind != "listed", True, Control())
+        lock.compiled = compiled
+        lock.join(np.arange(W.shape[0]))
+        pair.append(lock)
+    return pair[0], pair[1]
 
 
 def _population(depth: int, leaf: str, n_in: int, n_out: int, growths: int, seed: int, P: int) -> tuple:
@@ -53,6 +95,47 @@ def _population(depth: int, leaf: str, n_in: int, n_out: int, growths: int, seed
     return TreeLayout.of(tree), W, rng
 
 
+def _observations(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
+    """Observations over six orders of magnitude, with a NaN, an infinity and negative zeros."""
+    X = rng.normal(size=(n, d)) * 10.0 ** rng.uniform(-3, 3, size=(n, d))
+    if n > 3:
+        X[1, 0], X[2, -1], X[3] = np.nan, np.inf, -0.0
+    return X
+
+
+def _same_state(a: lockstep.Lockstep, b: lockstep.Lockstep) -> None:
+    assert a.t == b.t
+    for name in LIVE:
+        assert same_bytes(getattr(a, name), getattr(b, name)), name
+    for name in RESULTS:
+        assert same_bytes(getattr(a.results, name), getattr(b.results, name)), name
+    if a.policy is not None or b.policy is not None:
+        for x, y in zip(a.policy.row_arrays, b.policy.row_arrays):
+            assert same_bytes(x, y)
+
+
+def _steps(a: lockstep.Lockstep, b: lockstep.Lockstep, rng: np.random.Generator, single: bool) -> None:
+    """Act and book three steps on both: rows ending by done (positions or a mask), by a NaN or an
+    infinite reward, and (with a step limit) by the limit; every value compared after each."""
+    d = a.n_inputs
+    for step in range(3):
+        n = a.live.size
+        if not n:
+            break
+        X = _observations(rng, n, d) if step == 0 else rng.normal(size=(n, d))
+        assert same_bytes(a.actions(X), b.actions(X))
+        _same_state(a, b)
+        obs = rng.normal(size=(n, d))
+        obs[0, -1] = np.nan if step == 1 else obs[0, -1]
+        rewards = rng.normal(size=n).astype(np.float32 if single else np.float64)
+        rewards[-1] = np.inf if step == 2 and n > 1 else rewards[-1]
+        ended: Any = [k for k in range(n) if rng.random() < 0.3]
+        if step == 1:
+            ended = np.isin(np.arange(n), ended)
+        assert same_bytes(a.end_step(obs, rewards, ended), b.end_step(obs.copy(), rewards, ended))
+        _same_state(a, b)
+
+
 @needs_kernel
 @settings(max_examples=80, deadline=None)
 @given(
@@ -60,89 +143,108 @@ def _population(depth: int, leaf: str, n_in: int, n_out: int, growths: int, seed
     st.sampled_from(list(FUNCTIONS)),
     st.integers(1, 30),
     st.integers(1, 5),
-    st.integers(0, 5),
+    st.integers(0, 4),
     st.integers(0, 2**31),
-    st.sampled_from([RAW, ARGMAX, CLIP]),
+    st.sampled_from(KINDS),
+    st.sampled_from(["none", "bounds"]),
+    st.sampled_from([0, 1, 2]),
+    st.booleans(),
 )
-def test_act_equals_numpy(depth: int, leaf: str, n_in: int, n_out: int, growths: int, seed: int, mode: int) -> None:
-    """`BatchedTree.act` with the kernel = without it, for every leaf type, mode and size, rows
-    with NaN and infinite inputs included; node visits too."""
+def test_the_compiled_step_equals_numpy(
+    depth: int,
+    leaf: str,
+    n_in: int,
+    n_out: int,
+    growths: int,
+    seed: int,
+    kind: str,
+    scaling: str,
+    nsteps: int,
+    single: bool,
+) -> None:
+    """For every leaf type, size, action map, scaling and step limit: the same actions, visits,
+    sums, returns, results and live rows, step after step, with float32 or float64 rewards."""
     layout, W, rng = _population(depth, leaf, n_in, n_out, growths, seed, 9)
-    X = rng.normal(size=(9, n_in)) * 10.0 ** rng.uniform(-3, 3, size=(9, n_in))
-    X[1, 0], X[2, -1], X[3] = np.nan, np.inf, -0.0
-    low, high = -np.linspace(0.5, 1.5, n_out), np.linspace(0.5, 1.5, n_out)
-    tree = BatchedTree(layout, W)
-    counts = np.zeros((9, layout.n_nodes), dtype=np.int64)
-    got = tree.act(X, counts, mode, low, high)
-    with pytest.MonkeyPatch.context() as m:
-        m.setattr(compiled, "kernel", None)
-        ref_counts = np.zeros_like(counts)
-        ref = tree.act(X, ref_counts, mode, low, high)
-        forward = tree.forward(X)
-    assert same_bytes(got, ref) and same_bytes(counts, ref_counts)
-    if mode == RAW:
-        assert same_bytes(got, forward)
-    kept = tree.take(np.array([True, False] * 4 + [True]))  # the rows that go on, as in a lockstep
-    assert same_bytes(kept.act(X[::2], None, mode, low, high), np.asarray(ref)[::2])
+    a, b = _pair(layout, W, kind, scaling, nsteps, leaf)
+    _steps(a, b, rng, single)
+    assert a.population is not None or a.policy is None
+    assert b.population is None
 
 
 @needs_kernel
-def test_act_maps_like_numpy_on_ties_nans_and_bounds(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("n_in", [1, 7, 8, 9, 16, 24, 127, 128, 129, 300])
+def test_every_summation_branch(n_in: int) -> None:
+    """Inputs of fewer than 8, 8 to 128 and more than 128 terms (numpy's three summation
+    branches), with magnitudes over six orders, for linear leaves and every action map."""
+    for kind in KINDS:
+        layout, W, rng = _population(2, "linear", n_in, 3, 2, n_in, 16)
+        a, b = _pair(layout, W, kind)
+        _steps(a, b, rng, kind == "clip")
+
+
+@needs_kernel
+def test_the_maps_like_numpy_on_ties_nans_and_bounds() -> None:
     """Constant leaves give the outputs chosen here: argmax takes the first maximum and a NaN
     wins; the clip keeps NaN and rounds to float32 as `astype` does."""
-    tree = Tree.complete(0, 2, 3, "constant", np.random.default_rng(0), 1.0)
-    layout = TreeLayout.of(tree)
+    layout = TreeLayout.of(Tree.complete(0, 2, 3, "constant", np.random.default_rng(0), 1.0))
     W = np.array([[1.0, 2.0, 2.0], [np.nan, 5.0, 1.0], [3.0, np.nan, 4.0], [-7.0, 0.1 + 1e-12, 9.0]])
     X = np.zeros((4, 2))
-    low, high = np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0])
-    batched = BatchedTree(layout, W)
-    assert batched.act(X, None, ARGMAX).tolist() == [1, 0, 1, 2]
-    clipped = batched.act(X, None, CLIP, low, high)
-    assert clipped.dtype == np.float32
-    assert np.array_equal(
-        clipped, np.float32([[1, 1, 1], [np.nan, 1, 1], [1, np.nan, 1], [-1, 0.1 + 1e-12, 1]]), equal_nan=True
-    )
-    with monkeypatch.context() as m:
-        m.setattr(compiled, "kernel", None)
-        assert same_bytes(batched.act(X, None, CLIP, low, high), clipped)
+    a, b = _pair(layout, W, "int32")
+    assert a.actions(X).tolist() == [1, 0, 1, 2] and same_bytes(a.actions(X), b.actions(X))
+    a, b = _pair(layout, W, "clip")
+    clipped = a.actions(X)
+    expected = np.float32([[0.7, 0.7, 0.7], [np.nan, 0.7, 0.7], [0.7, np.nan, 0.7], [-0.5, 0.1 + 1e-12, 0.7]])
+    assert clipped.dtype == np.float32 and np.array_equal(clipped, expected, equal_nan=True)
+    assert same_bytes(clipped, b.actions(X))
 
 
 @needs_kernel
-def test_kernel_refuses_arrays_it_cannot_read() -> None:
-    """Wrong dtypes, sizes or a non-contiguous array: a ValueError naming the argument, no crash."""
+def test_the_population_refuses_what_it_cannot_read() -> None:
+    """Wrong dtypes or sizes, a malformed structure: a ValueError naming the array, no crash."""
+    assert kernel is not None
     layout, W, rng = _population(2, "linear", 4, 2, 0, 1, 3)
-    tree = BatchedTree(layout, W)
-    X = rng.normal(size=(3, 4))
-    with pytest.raises(ValueError, match="counts: expected 21 items of format 'q'"):
-        tree.act(X, np.zeros((3, layout.n_nodes), dtype=np.int32))
-    with pytest.raises(ValueError, match="counts: expected a C-contiguous writable array"):
-        tree.act(X, np.zeros((layout.n_nodes, 3), dtype=np.int64).T)
-    with pytest.raises(ValueError, match="X: expected 12 items"):
-        tree.act(X[:, :3])
-    with pytest.raises(ValueError, match="low: expected 2 items"):
-        tree.act(X, None, CLIP, np.zeros(3), np.ones(3))
+    lock, _ = _pair(layout, W, "int32")
+    lock.actions(rng.normal(size=(3, 4)))
+    pop, X = lock.population, rng.normal(size=(3, 4))
+    with pytest.raises(ValueError, match="obs: expected 12 items of format 'd'"):
+        pop.act(X.astype(np.float32), X, np.zeros(3, np.int32))
+    with pytest.raises(ValueError, match="acts must be"):
+        pop.act(X, X, np.zeros(3, np.int64))
+    with pytest.raises(ValueError, match="rewards: expected 3 items"):
+        pop.book(1, X, np.zeros(3, np.int64), np.zeros(3, bool), np.zeros(3, bool))
+    with pytest.raises(ValueError, match="ended: expected 3 items"):
+        pop.book(1, X, np.zeros(3), np.zeros(4, bool), np.zeros(3, bool))
+    lock.policy.left = np.array([1, 0, -1, -1, -1, -1, -1], dtype=np.int64)  # a cycle
+    with pytest.raises(ValueError, match="malformed tree structure"):
+        kernel.Population(lock)
+    lock.policy.left = lock.policy.right
+    lock.live_counts = lock.live_counts[:, :2]
+    with pytest.raises(ValueError, match="live_counts: expected"):
+        kernel.Population(lock)
+
+
+def test_keep_rows_moves_the_kept_rows_to_the_front_in_place() -> None:
+    """The one aliasing rule of a step: the rows that go on, in order, at the front of the same
+    memory, returned as leading views."""
+    a, b = np.arange(10.0).reshape(5, 2), np.arange(5, dtype=np.int32)
+    keep = np.array([False, True, True, False, True])
+    ka, kb = lockstep.keep_rows(keep, (a, b))
+    assert ka.tolist() == [[2, 3], [4, 5], [8, 9]] and kb.tolist() == [1, 2, 4]
+    assert np.shares_memory(ka, a) and ka.ctypes.data == a.ctypes.data and kb.ctypes.data == b.ctypes.data
 
 
 @needs_kernel
-def test_book_and_moments_equal_numpy() -> None:
-    """A step's rewards (float32 or float64) added to the returns, the finiteness test, and the
-    observation sums, as numpy computes them."""
-    rng = np.random.default_rng(3)
-    obs = rng.normal(size=(6, 5)) * 1e3
-    for rewards in (rng.normal(size=6), rng.normal(size=6).astype(np.float32)):
-        ret, ref = rng.normal(size=6), None
-        ref = ret.copy()
-        ref += rewards
-        assert kernel.book(6, obs.size, ret, rewards, obs) is True and same_bytes(ret, ref)
-    ret = np.zeros(6)
-    assert kernel.book(6, obs.size, ret, np.array([0, 0, np.inf, 0, 0, 0.0]), obs) is False
-    bad = obs.copy()
-    bad[4, 2] = np.nan
-    assert kernel.book(6, bad.size, np.zeros(6), np.zeros(6), bad) is False
-    s, q = rng.normal(size=(6, 5)), rng.normal(size=(6, 5))
-    s_ref, q_ref = s + obs, q + obs * obs
-    kernel.add_moments(obs.size, s, q, obs)
-    assert same_bytes(s, s_ref) and same_bytes(q, q_ref)
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_step_keeps_the_same_memory_either_way(compiled: bool) -> None:
+    """With the compiled step and with numpy, the live arrays and the tree's weights after rows
+    end are leading rows of the arrays they were before."""
+    layout, W, rng = _population(2, "linear", 4, 2, 0, 1, 5)
+    lock = _pair(layout, W, "int32")[0 if compiled else 1]
+    lock.actions(rng.normal(size=(5, 4)))
+    before = [x.ctypes.data for x in (lock.live, lock.ret, lock.live_sum, *lock.policy.row_arrays)]
+    assert lock.end_step(rng.normal(size=(5, 4)), np.ones(5), [0, 3]) is not None
+    after = [x.ctypes.data for x in (lock.live, lock.ret, lock.live_sum, *lock.policy.row_arrays)]
+    assert after == before and lock.live.tolist() == [1, 2, 4] and lock.policy.P == 3
 
 
 def _evaluations(env_id: str, backend: str, leaf: str, nsteps: int) -> object:
@@ -172,154 +274,7 @@ def test_evaluations_equal_without_the_kernel(
     if backend == "envpool":
         pytest.importorskip("envpool")
     ep = _evaluations(env_id, backend, leaf, nsteps)
-    monkeypatch.setattr(compiled, "kernel", None)
     monkeypatch.setattr(lockstep, "kernel", None)
     ref = _evaluations(env_id, backend, leaf, nsteps)
-    for field in ("returns", "lengths", "nonfinite", "counts", "obs_sum", "obs_sq"):
+    for field in RESULTS:
         assert same_bytes(getattr(ep, field), getattr(ref, field)), field
-
-
-@pytest.mark.parametrize("built", [True, False])
-def test_ended_rows_of_a_pool_step(built: bool, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The positions of the rows that ended (done or truncated) when the pool answered in send
-    order; None (reorder) when it did not, with the kernel and without it."""
-    from tree_es.runners import envpool as backend
-
-    if built and kernel is None:
-        pytest.skip("the C step kernel is not built")
-    if not built:
-        monkeypatch.setattr(backend, "kernel", None)
-    ids = np.array([0, 2, 3, 7], dtype=np.int32)
-    done = np.array([False, True, False, False])
-    trunc = np.array([False, False, False, True])
-    assert list(backend._ended(ids.copy(), ids, done, trunc)) == [1, 3]
-    assert list(backend._ended(ids.copy(), ids, done & False, trunc & False)) == []
-    assert backend._ended(ids[[1, 0, 2, 3]], ids, done, trunc) is None
-
-
-@needs_kernel
-@pytest.mark.parametrize("n_in", [1, 7, 8, 9, 16, 24, 127, 128, 129, 300])
-def test_act_equals_numpy_at_every_summation_branch(n_in: int) -> None:
-    """Inputs of fewer than 8, 8 to 128 and more than 128 terms (numpy's three summation
-    branches), with magnitudes over six orders, for linear leaves and every mode."""
-    layout, W, rng = _population(2, "linear", n_in, 3, 2, n_in, 16)
-    X = rng.normal(size=(16, n_in)) * 10.0 ** rng.uniform(-3, 3, size=(16, n_in))
-    tree = BatchedTree(layout, W)
-    for mode in (RAW, ARGMAX, CLIP):
-        counts = np.zeros((16, layout.n_nodes), dtype=np.int64)
-        got = tree.act(X, counts, mode, -np.ones(3), np.ones(3))
-        with pytest.MonkeyPatch.context() as m:
-            m.setattr(compiled, "kernel", None)
-            ref_counts = np.zeros_like(counts)
-            ref = tree.act(X, ref_counts, mode, -np.ones(3), np.ones(3))
-        assert same_bytes(got, ref) and same_bytes(counts, ref_counts), mode
-
-
-def _twin_locksteps(env_id: str, n: int) -> tuple[lockstep.Lockstep, lockstep.Lockstep, np.ndarray]:
-    """Two locksteps in the same state after one `actions` call, with visits and moments kept."""
-    from tree_es.runners.gym import GymRunner
-
-    runner = GymRunner(env_id, {})
-    adapter = runner.adapter("linear")
-    discrete = adapter.discrete
-    layout, W, rng = _population(2, "linear", adapter.n_inputs, adapter.n_outputs, 2, 5, n)
-    obs0 = rng.normal(size=(n, adapter.n_inputs))
-    locks = []
-    for _ in range(2):
-        lock = lockstep.Lockstep(
-            layout, W, adapter, np.int32 if discrete else np.float32, True, 0, True, True, lockstep.Control()
-        )
-        lock.join(np.arange(n))
-        lock.actions(obs0)
-        locks.append(lock)
-    runner.close()
-    return locks[0], locks[1], rng
-
-
-_STATE = (
-    "returns",
-    "lengths",
-    "counts",
-    "obs_sum",
-    "obs_sq",
-    "live",
-    "ret",
-    "start",
-    "_live_counts",
-    "_live_sum",
-    "_live_sq",
-)
-
-
-@needs_kernel
-@pytest.mark.parametrize("env_id", ["LunarLander-v3", "BipedalWalker-v3"])
-def test_fast_step_equals_the_long_way(env_id: str) -> None:
-    """`Lockstep.fast_step` = `end_step` then `actions` on the rows that go on: the ended rows'
-    results, every live array, the actions, the step count, the ids kept; over three steps,
-    the first ending two of six rows."""
-    slow, fast, rng = _twin_locksteps(env_id, 6)
-    ids = np.arange(6, dtype=np.int32)
-    fast_ids = ids.copy()
-    ends = [([1], [5]), ([], []), ([0], [])]
-    for done_at, trunc_at in ends:
-        n = slow.live.size
-        o = (rng.normal(size=(n, slow.obs_sum.shape[1])) * 5).astype(np.float32)
-        r = rng.normal(size=n).astype(np.float32)
-        done, trunc = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        done[done_at], trunc[trunc_at] = True, True
-        obs = o.astype(np.float64)
-        keep = slow.end_step(obs, r, (done | trunc).nonzero()[0])
-        kept = obs if keep is None else obs[keep]
-        ids = ids if keep is None else ids[keep]
-        expected = slow.actions(kept)
-        got = fast.fast_step(fast_ids[:n].copy(), fast_ids[:n], o, r, done, trunc)
-        assert got is not None
-        obs64, acts, m = got
-        fast_ids = fast_ids[:m]
-        assert m == kept.shape[0] and same_bytes(obs64, kept) and same_bytes(acts, expected)
-        assert same_bytes(fast_ids, ids) and fast.t == slow.t
-        for name in _STATE:
-            assert same_bytes(getattr(fast, name), getattr(slow, name)), name
-    assert fast.control._steps.value == slow.control._steps.value == 6 + 4 + 4
-
-
-@needs_kernel
-def test_fast_step_leaves_what_it_cannot_book_untouched() -> None:
-    """A non-finite observation or reward, or a pool that answered out of order: None, and not
-    one value of the lockstep changed (the long way books it)."""
-    _, lock, rng = _twin_locksteps("LunarLander-v3", 4)
-    before = {name: np.array(getattr(lock, name), copy=True) for name in _STATE}
-    ids = np.arange(4, dtype=np.int32)
-    o = rng.normal(size=(4, 8)).astype(np.float32)
-    r = np.zeros(4, dtype=np.float32)
-    no = np.zeros(4, dtype=bool)
-    bad_o = o.copy()
-    bad_o[2, 3] = np.inf
-    bad_r = r.copy()
-    bad_r[1] = np.nan
-    assert lock.fast_step(ids, ids, bad_o, r, no, no) is None
-    assert lock.fast_step(ids, ids, o, bad_r, no, no) is None
-    assert lock.fast_step(ids[::-1].copy(), ids, o, r, no, no) is None
-    for name in _STATE:
-        assert same_bytes(getattr(lock, name), before[name]), name
-    assert lock.t == 0 and lock.control._steps.value == 0
-
-
-@needs_kernel
-def test_fast_step_aborts_like_control_tick() -> None:
-    """The tick inside the kernel: a stop raises Aborted("signal") before counting, a step budget
-    raises Aborted("budget") once the count passes it, as `Control.tick` does."""
-    _, lock, rng = _twin_locksteps("LunarLander-v3", 4)
-    ids = np.arange(4, dtype=np.int32)
-    o = rng.normal(size=(4, 8)).astype(np.float32)
-    r, no = np.zeros(4, dtype=np.float32), np.zeros(4, dtype=bool)
-    lock.control.stop()
-    with pytest.raises(lockstep.Aborted, match="signal"):
-        lock.fast_step(ids, ids, o, r, no, no)
-    assert lock.control._steps.value == 0
-    lock.control.clear()
-    lock.control.begin(limit=6)
-    assert lock.fast_step(ids, ids, o, r, no, no) is not None and lock.control._steps.value == 4
-    with pytest.raises(lockstep.Aborted, match="budget"):
-        lock.fast_step(ids, ids, o, r, no, no)
-    assert lock.control._steps.value == 8

@@ -13,14 +13,14 @@ of routing does not grow with the depth.
 
 The arithmetic of every node repeats `functions.Linear.forward` operation for operation
 (`(w * x).sum(-1) + bias` over a contiguous last axis, so numpy sums in the same order),
-so the outputs equal `Tree.activate` bit for bit (checked by the tests).
+so the outputs equal `Tree.activate` bit for bit (checked by the tests). This numpy form is
+the reference of the compiled lockstep step (`runners.lockstep`, `_step.c`).
 """
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -28,17 +28,7 @@ import numpy as np
 from .functions import sigmoid
 from .tree import Tree
 
-kernel: ModuleType | None  # the C step kernel (src/tree_es/_step.c), built by `pip install -e .` where a compiler is
-try:
-    from . import _step as kernel
-except ImportError:  # pragma: no cover - depends on the install
-    kernel = None
-
 _add_reduce = np.add.reduce
-#: `BatchedTree.act` action modes: the outputs as they are, argmax (int32), clip into bounds (float32)
-RAW, ARGMAX, CLIP = 0, 1, 2
-#: the dtype of the actions each mode gives
-ACT_DTYPES = {ARGMAX: np.int32, CLIP: np.float32}
 
 
 @dataclass(frozen=True)
@@ -86,7 +76,7 @@ class _Structure:
     leaf_b: np.ndarray  # (n_leaves, n_outputs) biases (linear leaves; empty for constant)
     route: np.ndarray  # (n_splits + 1, n_leaves): see `_structure`
     path: np.ndarray  # (n_leaves, n_nodes) int64: 1 for every node on the leaf's path
-    left: np.ndarray  # (n_nodes,) int64 pre-order children, -1 at leaves (for the C kernel's walk)
+    left: np.ndarray  # (n_nodes,) int64 pre-order children, -1 at leaves (for the compiled step's walk)
     right: np.ndarray
     pos: np.ndarray  # (n_nodes,) int64: each node's index among the splits, or among the leaves
 
@@ -137,7 +127,10 @@ def _structure(layout: TreeLayout) -> _Structure:
 
 
 class BatchedTree:
-    """One tree structure with P weight vectors: `forward(X)` maps (P, n_inputs) to (P, n_outputs)."""
+    """One tree structure with P weight vectors: `forward(X)` maps (P, n_inputs) to (P, n_outputs).
+
+    The compiled step (`runners.lockstep`) reads the structure (`left`, `right`, `pos`, the
+    sizes) and the row arrays by these names."""
 
     def __init__(self, layout: TreeLayout, weights: np.ndarray) -> None:
         weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
@@ -148,22 +141,15 @@ class BatchedTree:
         st = _structure(layout)
         self._st = st
         self.splits, self.leaves = st.splits, st.leaves
+        self.left, self.right, self.pos = st.left, st.right, st.pos
+        self.n_outputs, self.n_splits, self.n_leaves = layout.n_outputs, st.splits.size, st.leaves.size
+        self.linear = layout.leaf != "constant"  # leaves with coefficients and biases (linear, perceptron)
         # gathered once per population: contiguous per-row blocks of coefficients and biases
-        # (C-contiguous, as the kernel needs; numpy's sums over the last axis are the same)
+        # (C-contiguous, as the compiled step needs; numpy's sums over the last axis are the same)
         self.split_w = np.ascontiguousarray(weights[:, st.split_w])  # (P, n_splits, d)
         self.split_b = np.ascontiguousarray(weights[:, st.split_b])  # (P, n_splits)
         self.leaf_w = np.ascontiguousarray(weights[:, st.leaf_w])  # (P, n_leaves, a, d) or (P, n_leaves, a)
         self.leaf_b = np.ascontiguousarray(weights[:, st.leaf_b])  # (P, n_leaves, a) or empty
-        self._buffers()
-
-    def _buffers(self) -> None:
-        st, lay = self._st, self.layout
-        # the kernel's arguments (`_step.act`'s tree up to `linear`), and its scratch outputs
-        self._tree = (
-            *(lay.n_outputs, st.splits.size, st.leaves.size, lay.n_nodes, st.left, st.right, st.pos),
-            *(self.split_w, self.split_b, self.leaf_w, self.leaf_b, lay.leaf != "constant"),
-        )
-        self._out: np.ndarray | None = None if kernel is None else np.empty((self.P, lay.n_outputs))
         self._numpy = False  # numpy's buffers (`_numpy_buffers`) are made on first use
 
     def _numpy_buffers(self) -> None:
@@ -178,33 +164,17 @@ class BatchedTree:
         self._split_decisions = self._decisions[:, :-1]
         self._numpy = True
 
-    def take(self, rows: np.ndarray) -> BatchedTree:
-        """The same structure with the weight vectors of `rows` only (indices or a boolean mask)."""
-        new = object.__new__(BatchedTree)
-        new.layout, new._st, new.splits, new.leaves = self.layout, self._st, self.splits, self.leaves
-        new.split_w, new.split_b = self.split_w[rows], self.split_b[rows]
-        new.leaf_w, new.leaf_b = self.leaf_w[rows], self.leaf_b[rows]
-        new.P = new.split_w.shape[0]
-        new._buffers()
-        return new
-
-    def keep(self, rows: np.ndarray) -> BatchedTree:
-        """The weight vectors where the boolean mask `rows` is true: in place, moved to the front
-        of this tree's arrays, where the kernel is built (a lockstep owns its tree), else `take`."""
-        if kernel is None:
-            return self.take(rows)
-        return self.trim(kernel.compact(self.P, rows, (self.split_w, self.split_b, self.leaf_w, self.leaf_b)))
+    @property
+    def row_arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays with a row per weight vector (first axis), which a lockstep compacts in place
+        as its rows end (`runners.lockstep.keep_rows`), then `trim`s."""
+        return self.split_w, self.split_b, self.leaf_w, self.leaf_b
 
     def trim(self, m: int) -> BatchedTree:
-        """Keep the first m weight vectors (after the kernel moved the kept ones there)."""
-        self.split_w, self.split_b, self.leaf_w, self.leaf_b = (
-            self.split_w[:m],
-            self.split_b[:m],
-            self.leaf_w[:m],
-            self.leaf_b[:m],
-        )
+        """Keep the first m weight vectors (the rows that go on, moved there by the lockstep)."""
+        self.split_w, self.split_b, self.leaf_w, self.leaf_b = (a[:m] for a in self.row_arrays)
         self.P = m
-        self._buffers()
+        self._numpy = False
         return self
 
     def leaf_positions(self, X: np.ndarray) -> np.ndarray:
@@ -242,42 +212,6 @@ class BatchedTree:
         out += self._flat_b.take(at, axis=0)
         if self.layout.leaf == "perceptron":
             out = sigmoid(out)
-        return out
-
-    def act(
-        self,
-        X: np.ndarray,
-        counts: np.ndarray | None = None,
-        mode: int = RAW,
-        low: np.ndarray | None = None,
-        high: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """`forward` and an action map in one call of the C kernel where it is built (else numpy):
-        RAW gives the outputs (P, n_outputs), ARGMAX their argmax as int32 (P,), CLIP the
-        outputs clipped into [low, high] as float32 (P, n_outputs) (np.maximum, np.minimum,
-        the cast). Perceptron leaves get their sigmoid in numpy. Bit for bit equal to `forward`
-        followed by that map (tests/test_step_kernel.py)."""
-        if kernel is None:
-            out = self.forward(X, counts)
-        else:
-            perceptron = self.layout.leaf == "perceptron"
-            if mode == RAW or perceptron:  # the outputs are returned or mapped here: a new array
-                out, acts, kernel_mode = np.empty((self.P, self.layout.n_outputs)), None, RAW
-            else:  # the kernel maps the outputs itself
-                assert self._out is not None  # made where the kernel is built
-                out, kernel_mode = self._out, mode
-                acts = np.empty((self.P, self.layout.n_outputs) if mode == CLIP else self.P, ACT_DTYPES[mode])
-            X = np.ascontiguousarray(X, dtype=np.float64)
-            kernel.act(self.P, self.layout.n_inputs, X, (*self._tree, counts, out, kernel_mode, low, high, acts))
-            if acts is not None:
-                return acts
-            if perceptron:
-                out = sigmoid(out)
-        if mode == ARGMAX:
-            return out.argmax(axis=-1).astype(np.int32)
-        if mode == CLIP:
-            assert low is not None and high is not None  # CLIP needs bounds
-            return np.minimum(np.maximum(out, low), high).astype(np.float32)
         return out
 
     def count_path(self, leaf: np.ndarray, counts: np.ndarray) -> None:

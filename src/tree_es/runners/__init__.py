@@ -10,7 +10,8 @@ from __future__ import annotations
 import importlib
 
 from .base import Runner
-from .lockstep import Aborted, Control, EnvError, Episodes, Lockstep, RowSource, Shaping
+from .episodes import Aborted, Control, EnvError, Episodes, RowSource, Shaping
+from .lockstep import Lockstep
 
 RUNNERS: dict[str, str] = {
     "gymnasium": "tree_es.runners.gym:GymRunner",

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..policy import Adapter
-from .lockstep import Control, Episodes, RowSource, Shaping
+from .episodes import Control, Episodes, RowSource, Shaping
 
 
 class Runner:

@@ -36,11 +36,11 @@ from typing import Any
 
 import numpy as np
 
-from ..compiled import kernel
 from ..config import ConfigError
 from ..policy import make_env
 from .base import Runner
-from .lockstep import Aborted, Episodes, Lockstep, RowSource, Shaping, keep_rows
+from .episodes import Episodes, RowSource, Shaping
+from .lockstep import Lockstep, keep_rows
 
 #: (gymnasium id, env_kwargs) -> envpool id, for the tasks whose twins we checked (spaces,
 #: time limits); env_kwargs are given as sorted (key, value) tuples
@@ -179,10 +179,9 @@ class EnvpoolRunner(Runner):
             for lane in lanes:
                 lane.send()
             while lanes:
-                if not (LOOP_IN_C and _run_in_c(lanes)):
-                    for lane in list(lanes):
-                        if not lane.step():
-                            lanes.remove(lane)
+                for lane in list(lanes):
+                    if not lane.step():
+                        lanes.remove(lane)
         finally:
             for lane in lanes:  # after an error (e.g. `Aborted`): collect the steps in flight
                 lane.drain()
@@ -192,35 +191,6 @@ class EnvpoolRunner(Runner):
 #: least `LANE_MIN_ROWS` rows per group
 LANES = 2
 LANE_MIN_ROWS = 4
-#: step the lanes in the C kernel's loop (`_run_in_c`) where it can; False: one Python call
-#: per lane step (the same results, bit for bit: tests/test_lane_loop.py)
-LOOP_IN_C = True
-
-
-def _run_in_c(lanes: list[_Lane]) -> bool:
-    """Step `lanes` in one call of the kernel's loop (`_step.run`: receive, book, act, send, for
-    every lane in turn) until they end, or one step must go the long way (booked here, then
-    back to the loop's caller); False, with nothing done, if a lane cannot go there (no kernel,
-    the pool's public calls, a model or action map the kernel does not run)."""
-    specs = [lane.spec() for lane in lanes]
-    if kernel is None or not lanes or any(spec is None for spec in specs):
-        return False
-    try:
-        code, at, answer, states = kernel.run(specs, lanes[0].loop._ctl)
-    except BaseException:
-        for lane in lanes:  # where the loop stood is lost: no lane waits for a step it may have taken
-            lane.pending = False
-        raise
-    for lane, (n, t, pending) in zip(lanes, states):
-        lane.sync(n, t, pending)
-    if code in (-2, -3):
-        raise Aborted("signal" if code == -2 else "budget")
-    if code == -1:
-        lane = lanes[at]
-        if lane.finish(*answer):
-            lane.send()
-    lanes[:] = [lane for lane in lanes if lane.pending]
-    return True
 
 
 class _Lane:
@@ -237,32 +207,6 @@ class _Lane:
         self.pending = False
         self.sent: np.ndarray | None = None  # the actions of the step in flight (`_start`)
         loop.join(rows)
-        # for the kernel's loop (`spec`): the flat calls, and buffers its steps write into
-        self._raw: tuple | None = getattr(self._send, "raw", None)
-        self._obs64 = np.empty_like(self.obs)
-        self._acts: np.ndarray | None = None
-
-    def spec(self) -> tuple | None:
-        """This lane for the kernel's loop (`_step.run`), with its step in flight; None if it
-        cannot go there (see `_run_in_c`)."""
-        loop = self.loop
-        if self._raw is None or not self.pending or not self.ids.size or loop.policy is None:
-            return None
-        args = loop._fast_args()
-        if args is None:
-            return None
-        raw_send, raw_recv, keys, act_dtype = self._raw
-        tree, moments, shape, dtype = args
-        if np.dtype(dtype) != act_dtype:
-            return None
-        tail = shape[1:] if isinstance(shape, tuple) else ()
-        if self._acts is None or self._acts.dtype != dtype or self._acts.shape[1:] != tail:
-            self._acts = np.empty((self._obs64.shape[0], *tail), dtype)
-        n = self.ids.size
-        return (
-            raw_recv, raw_send, keys, n, self._obs64.shape[1], loop.t, loop.limit, self.ids, self._obs64,
-            self._acts, loop.ret, loop.live, loop.start, loop._results, moments, (*tree, self._acts[:n]),
-        )  # fmt: skip
 
     def send(self) -> None:
         """Compute the live rows' actions and start their step."""
@@ -279,72 +223,32 @@ class _Lane:
         self.sent = acts
         self.pending = True
 
-    def sync(self, n: int, t: int, pending: bool) -> None:
-        """Where the kernel's loop left this lane: n rows live (its live arrays' first rows), t
-        lockstep steps, a step in flight or not."""
-        loop = self.loop
-        if t != loop.t:  # it stepped here: its observations and the actions it sent
-            loop.t = t
-            if n < loop.live.size:
-                loop._trim(n)
-            self.ids, self.obs = self.ids[:n], self._obs64[:n]
-            self.sent = self._acts
-        self.pending = pending
-
     def step(self) -> bool:
-        """Wait for the step, book it and send the next one; whether rows are still live. A step
-        that ends no row is booked and acted on in one kernel call (`Lockstep.fast_step`)."""
+        """Wait for the step, book it and send the next one; whether rows are still live."""
         self.pending = False
         got, o, r, done, trunc = self._recv()
-        fast = self.loop.fast_step(got, self.ids, o, r, done, trunc)
-        if fast is not None:
-            self.obs, acts, m = fast
-            if m < self.ids.size:  # rows ended: the kernel moved the others' ids to the front
-                self.ids = self.ids[:m]
-            if not m:
-                return False
-            self._start(acts)
-            return True
-        if self.finish(got, o, r, done, trunc):
-            self.send()
-            return True
-        return False
-
-    def finish(self, got: np.ndarray, o: np.ndarray, r: np.ndarray, done: np.ndarray, trunc: np.ndarray) -> bool:
-        """Book a step the long way; whether rows are still live."""
-        ended = _ended(got, self.ids, done, trunc)
-        if ended is None:  # a sync pool answers in send order; in case not, reorder
+        ended = done | trunc
+        if got.dtype != self.ids.dtype or got.tobytes() != self.ids.tobytes():
+            # a sync pool answers in send order; in case not, reorder
             at = np.searchsorted(self.ids, got)
-            o2, r2, ended2 = np.empty_like(o), np.empty_like(r), np.empty(done.shape, dtype=bool)
-            o2[at], r2[at], ended2[at] = o, r, done | trunc
-            o, r, ended = o2, r2, ended2.nonzero()[0]
+            o2, r2, ended2 = np.empty_like(o), np.empty_like(r), np.empty(ended.shape, dtype=bool)
+            o2[at], r2[at], ended2[at] = o, r, ended
+            o, r, ended = o2, r2, ended2
         obs = o.astype(np.float64)
         keep = self.loop.end_step(obs, r, ended)  # float32 rewards add exactly to float64
-        if keep is None:
-            self.obs = obs
-        else:
-            self.ids, self.obs = keep_rows(keep, (self.ids, obs))
-        return self.ids.size > 0
+        if keep is not None:
+            self.ids, obs = keep_rows(keep, (self.ids, obs))
+        self.obs = obs
+        if not self.ids.size:
+            return False
+        self.send()
+        return True
 
     def drain(self) -> None:
         """Receive a step still in flight (its results are dropped)."""
         if self.pending:
             self.pending = False
             self._recv()
-
-
-def _ended(got: np.ndarray, ids: np.ndarray, done: np.ndarray, trunc: np.ndarray) -> Any:
-    """The positions of the rows whose episode ended (done or truncated), or None if the pool
-    answered for other envs or in another order than `ids` (one call of the C kernel where
-    built and the arrays are envpool's int32 ids and bool flags)."""
-    if kernel is not None and got.dtype == ids.dtype == _INT32 and done.dtype == trunc.dtype == _BOOL:
-        return kernel.ended(ids.size, got, ids, done, trunc)
-    if got.shape != ids.shape or (got != ids).any():
-        return None
-    return (done | trunc).nonzero()[0]
-
-
-_INT32, _BOOL = np.dtype(np.int32), np.dtype(np.bool_)
 
 
 def step_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Callable[[], tuple]]:
@@ -380,7 +284,6 @@ def _flat_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Ca
         s = raw_recv()
         return s[i_id], s[i_obs], s[i_rew], s[i_done], s[i_trunc]
 
-    send.raw = (raw_send, raw_recv, at, np.dtype(act_dtype))  # type: ignore[attr-defined]  # for `_step.run`
     return send, recv
 
 

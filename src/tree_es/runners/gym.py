@@ -8,7 +8,8 @@ import numpy as np
 
 from ..policy import make_env
 from .base import Runner
-from .lockstep import EnvError, Episodes, Lockstep, RowSource, Shaping
+from .episodes import EnvError, Episodes, RowSource, Shaping
+from .lockstep import Lockstep, keep_rows
 
 
 class GymRunner(Runner):
@@ -87,25 +88,9 @@ class GymRunner(Runner):
 
         try:
             obs = start(source.take(source.target))
-            j = 0
             while steps:
-                acts = loop.actions(obs)
-                new_obs, rewards, ended = [], [], []
-                try:
-                    for j, step in enumerate(steps):
-                        o, r, terminated, truncated, _ = step(acts[j])
-                        new_obs.append(o)
-                        rewards.append(r)
-                        if terminated or truncated:
-                            ended.append(j)
-                except Exception as err:  # noqa: BLE001 - re-raised with context
-                    k = int(loop.live[j])
-                    raise EnvError(
-                        f"{self.env_id}: step() raised {type(err).__name__}: {err} "
-                        f"(episode seed {int(seeds[k])}, step {int(loop.steps[j])})"
-                    ) from err
-                obs = np.array(new_obs, dtype=np.float64)
-                keep = loop.end_step(obs, np.array(rewards, dtype=np.float64), ended)
+                obs, rewards, ended = self._step(steps, loop.actions(obs), loop, seeds)
+                keep = loop.end_step(obs, rewards, ended)
                 if keep is None:
                     continue
                 for i in np.flatnonzero(~keep).tolist():
@@ -113,7 +98,7 @@ class GymRunner(Runner):
                 kept = np.flatnonzero(keep).tolist()
                 envs[:] = [envs[i] for i in kept]
                 steps[:] = [steps[i] for i in kept]
-                obs = obs[keep]
+                (obs,) = keep_rows(keep, (obs,))
                 more = source.take(source.target - len(steps))
                 if more.size:
                     obs = np.concatenate([obs, start(more)])
@@ -121,6 +106,28 @@ class GymRunner(Runner):
             for env in envs:  # only after an error: a finished run has no live envs
                 self.release(env)
         return loop.taken(), loop.episodes()
+
+    def _step(
+        self, steps: list[Any], acts: Any, loop: Lockstep, seeds: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """Step every live row's env with its action: the float64 observations and rewards, and
+        the positions of the rows whose episode ended; an env that raises is an `EnvError`."""
+        new_obs, rewards, ended = [], [], []
+        j = 0
+        try:
+            for j, step in enumerate(steps):
+                o, r, terminated, truncated, _ = step(acts[j])
+                new_obs.append(o)
+                rewards.append(r)
+                if terminated or truncated:
+                    ended.append(j)
+        except Exception as err:  # noqa: BLE001 - re-raised with context
+            k = int(loop.live[j])
+            raise EnvError(
+                f"{self.env_id}: step() raised {type(err).__name__}: {err} "
+                f"(episode seed {int(seeds[k])}, step {int(loop.steps[j])})"
+            ) from err
+        return np.array(new_obs, dtype=np.float64), np.array(rewards, dtype=np.float64), ended
 
     def close(self) -> None:
         """Close every idle env."""
