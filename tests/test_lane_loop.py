@@ -1,12 +1,13 @@
 """The envpool runner's lanes (two groups of rows in flight, each its own lockstep) give the same
-results with the compiled step and with the numpy reference, on fake pools.
+results in the compiled loop (`_step.Population.run`), in the Python loop with the compiled step,
+and in the Python loop with the numpy reference, on fake pools.
 
 The pools here are fakes with envpool's flat calls (`_send`, `_recv`, its state and action
 keys): their episodes are a deterministic function of each env's seed and actions, they can
 put a NaN into a chosen observation or answer a step in another order, and they fail a test
 that receives a step nobody sent (a real pool would hang). So every way a step is booked (rows
 ending, the step limit, non-finite values, reordered answers, a stop, a step budget) is
-compared between the compiled step and numpy, with no envpool installed.
+compared between the compiled loop, the Python loop and numpy, with no envpool installed.
 """
 
 from __future__ import annotations
@@ -126,29 +127,36 @@ CASES = [
 ]
 
 
+#: (kernel built, compiled loop): the compiled loop, the Python loop with the compiled step, numpy
+WAYS = ((True, True), (True, False), (False, False))
+
+
 def _both(monkeypatch: pytest.MonkeyPatch, make: Any, **kw: Any) -> list[episodes.Episodes]:
-    """The evaluation `_run(make(), **kw)` with the compiled step and with numpy (equal), each
-    leaving no step in flight."""
+    """The evaluation `_run(make(), **kw)` in each of the `WAYS` (all equal), each leaving no
+    step in flight."""
     runs = []
-    for built in (True, False):
+    for built, loop in WAYS:
         with monkeypatch.context() as m:
             if not built:
                 m.setattr(lockstep, "kernel", None)
+            m.setattr(backend, "COMPILED_LOOP", loop)
             runner = make()
             runs.append(_run(runner, **kw))
             assert runner.pools and all(p.sent is None for p in runner.pools)
-    _same(runs[0], runs[1])
+    for run in runs[1:]:
+        _same(runs[0], run)
     return runs
 
 
 @needs_kernel
 @pytest.mark.parametrize(("discrete", "nsteps", "nan", "reorder"), CASES)
 @pytest.mark.parametrize("leaf", ["constant", "linear", "perceptron"])
-def test_the_compiled_step_equals_numpy(
+def test_the_compiled_loop_and_step_equal_numpy(
     discrete: bool, nsteps: int, nan: set, reorder: set, leaf: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Every field of a whole evaluation (returns, lengths, non-finite flags, visits, observation
-    sums) in every way a step is booked, for every leaf type."""
+    sums) in every way a step is booked, for every leaf type (perceptron leaves are stepped in
+    the Python loop: their sigmoid is numpy's)."""
     runs = _both(monkeypatch, lambda: FakeRunner(discrete, nsteps, nan, reorder), leaf=leaf)
     if nan:
         assert runs[0].nonfinite.any()
@@ -157,18 +165,53 @@ def test_the_compiled_step_equals_numpy(
 
 
 @needs_kernel
-def test_the_compiled_step_books_every_step_of_a_tree(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("loop", [True, False])
+def test_the_compiled_step_books_every_step_of_a_tree(loop: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """With the kernel built, no step of a tree is booked or acted on in numpy, in both lanes
-    (the rows are split into two pools), a reordered answer, NaNs and the step limit included."""
+    (the rows are split into two pools), a reordered answer, NaNs and the step limit included;
+    in the compiled loop only the reordered answer is booked in Python (`_Lane.finish`)."""
 
     def refuse(*args: Any) -> None:
         raise AssertionError("numpy path taken")
 
+    finished: list[int] = []
+    finish = backend._Lane.finish
+    monkeypatch.setattr(backend, "COMPILED_LOOP", loop)
+    monkeypatch.setattr(backend._Lane, "finish", lambda lane, answer: finished.append(1) or finish(lane, answer))
     monkeypatch.setattr(lockstep.Lockstep, "_book_numpy", refuse)
     monkeypatch.setattr(lockstep.Lockstep, "_actions_numpy", refuse)
     runner = FakeRunner(False, 9, {(8, 2)}, {2})
     ep = _run(runner)
     assert len(runner.pools) == backend.LANES and (ep.lengths > 0).all() and ep.nonfinite.any()
+    steps = sum(pool.steps for pool in runner.pools)
+    assert len(finished) == (backend.LANES if loop else steps)  # step 2 of each pool is answered reversed
+
+
+@needs_kernel
+def test_the_compiled_loop_raises_where_python_would(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An error inside the compiled loop (here the pool's receive) is raised once every lane
+    knows where it stands: no lane waits for a step it has received."""
+    runner = FakeRunner(True)
+    layout, W, seeds = _population(True, "linear")
+    make = runner.make_pool
+
+    def failing(seeds: np.ndarray) -> FakePool:
+        pool = make(seeds)
+        recv = pool._recv
+
+        def broken() -> list:
+            if pool.steps == 4:
+                pool.sent = None
+                raise OSError("pool gone")
+            return recv()
+
+        pool._recv = broken  # type: ignore[method-assign]
+        return pool
+
+    monkeypatch.setattr(runner, "make_pool", failing)
+    with pytest.raises(OSError, match="pool gone"):
+        runner.run(layout, W, seeds, count=True)
+    assert all(p.sent is None for p in runner.pools)
 
 
 @needs_kernel

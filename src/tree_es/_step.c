@@ -278,50 +278,61 @@ static char acts_mode(const Population *P, PyObject *acts, Py_buffer *va)
     return 0;
 }
 
-/* act(obs, inputs, acts): for every live row, its observation added to the sums (if kept),
- * then Algorithm 2 on its inputs with the node visits, and its action into acts, whose format
- * picks the map (`map_action`): (n,) int32, (n, a) float32 (needs bounds) or (n, a) float64.
- * obs and inputs are (n, d) float64 (often the same array). */
+/* Step one of act: for every live row its observation added to the sums (if kept), then
+ * Algorithm 2 on its inputs X with the node visits, and its action into acts by `mode`; -1 if
+ * out of memory (error set). */
+static int act_rows(Population *P, const double *obs, const double *X, char mode, void *acts)
+{
+    const Py_ssize_t n = P->n, d = P->d, a = P->a;
+    double out[64], *o = a <= 64 ? out : PyMem_Malloc(sizeof(double) * (size_t)a);
+    if (o == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    for (Py_ssize_t i = 0; P->sum && i < n * d; i++) {
+        double v = obs[i], v2 = v * v;
+        P->sum[i] += v;
+        P->sq[i] += v2;
+    }
+    for (Py_ssize_t r = 0; r < n; r++) {
+        const double *x = X + r * d;
+        const Py_ssize_t at = (r * P->L + leaf_of(P, r, x)) * a;
+        for (Py_ssize_t j = 0; j < a; j++) {
+            o[j] = P->linear ? dot(P->lw + (at + j) * d, x, d) + P->lb[at + j] : P->lw[at + j];
+        }
+        map_action(P, mode, o, acts, r);
+    }
+    if (o != out) {
+        PyMem_Free(o);
+    }
+    return 0;
+}
+
+/* act(obs, inputs, acts): `act_rows`, with acts' format picking the map (`map_action`): (n,)
+ * int32, (n, a) float32 (needs bounds) or (n, a) float64. obs and inputs are (n, d) float64
+ * (often the same array). */
 static PyObject *population_act(Population *P, PyObject *args)
 {
     PyObject *oobs, *oin, *oacts;
     if (!PyArg_ParseTuple(args, "OOO", &oobs, &oin, &oacts)) {
         return NULL;
     }
-    const Py_ssize_t n = P->n, d = P->d, a = P->a;
+    const Py_ssize_t n = P->n, d = P->d;
     Py_buffer vo, vi, va;
     int got = get(oobs, &vo, 0, "d", n * d, "obs") == 0;
     got += got && get(oin, &vi, 0, "d", n * d, "inputs") == 0;
     char mode = got == 2 ? acts_mode(P, oacts, &va) : 0;
-    if (!mode) {
-        if (got > 0) {
-            PyBuffer_Release(&vo);
-        }
-        if (got > 1) {
-            PyBuffer_Release(&vi);
-        }
-        return NULL;
+    int ok = mode && act_rows(P, vo.buf, vi.buf, mode, va.buf) == 0;
+    if (got > 0) {
+        PyBuffer_Release(&vo);
     }
-    const double *obs = vo.buf, *X = vi.buf;
-    double out[64], *o = a <= 64 ? out : PyMem_Malloc(sizeof(double) * (size_t)a);
-    for (Py_ssize_t i = 0; P->sum && i < n * d; i++) {
-        double v = obs[i], v2 = v * v;
-        P->sum[i] += v;
-        P->sq[i] += v2;
+    if (got > 1) {
+        PyBuffer_Release(&vi);
     }
-    for (Py_ssize_t r = 0; o != NULL && r < n; r++) {
-        const double *x = X + r * d;
-        const Py_ssize_t at = (r * P->L + leaf_of(P, r, x)) * a;
-        for (Py_ssize_t j = 0; j < a; j++) {
-            o[j] = P->linear ? dot(P->lw + (at + j) * d, x, d) + P->lb[at + j] : P->lw[at + j];
-        }
-        map_action(P, mode, o, va.buf, r);
+    if (mode) {
+        PyBuffer_Release(&va);
     }
-    PyMem_Free(o == out ? NULL : o);
-    PyBuffer_Release(&vo);
-    PyBuffer_Release(&vi);
-    PyBuffer_Release(&va);
-    return o == NULL ? PyErr_NoMemory() : Py_NewRef(Py_None);
+    return ok ? Py_NewRef(Py_None) : NULL;
 }
 
 /* Move the rows where keep is true of an array of n rows, `row` bytes each, to its front. */
@@ -415,9 +426,244 @@ static PyObject *population_book(Population *P, PyObject *args)
     return m < 0 ? NULL : PyLong_FromSsize_t(m);
 }
 
+/* One envpool group of rows in `run`: its population and lane, its pool's calls, its rows'
+ * pool ids and float64 observations (buffers held for the call), and where it stands. */
+typedef struct {
+    Population *P;
+    PyObject *lane, *loop, *recv, *send, *inputs, *tick, *ids, *obs, *acts; /* new references */
+    Py_buffer vids, vobs;
+    int held;
+    char *ended, *keep;
+    Py_ssize_t t;
+    int pending;
+} Group;
+
+static PyTypeObject PopulationType;
+
+/* Group g from lane (see `run`); -1 (error set) if it is not what `run` steps. */
+static int group_of(Group *g, PyObject *lane)
+{
+    g->lane = Py_NewRef(lane);
+    g->loop = PyObject_GetAttrString(lane, "loop");
+    PyObject *pop = g->loop ? PyObject_GetAttrString(g->loop, "population") : NULL;
+    PyObject *control = pop ? PyObject_GetAttrString(g->loop, "control") : NULL;
+    if (control == NULL) {
+        Py_XDECREF(pop);
+        return -1;
+    }
+    if (!PyObject_TypeCheck(pop, &PopulationType)) {
+        PyErr_SetString(PyExc_ValueError, "run: a lane without a compiled population");
+    }
+    g->P = (Population *)pop;
+    g->tick = control == Py_None || PyErr_Occurred() ? NULL : PyObject_GetAttrString(control, "tick");
+    Py_DECREF(control);
+    const char *names[] = {"pool_recv", "pool_send", "ids", "obs", "acts"};
+    PyObject **slots[] = {&g->recv, &g->send, &g->ids, &g->obs, &g->acts};
+    for (int i = 0; i < 5 && !PyErr_Occurred(); i++) {
+        *slots[i] = PyObject_GetAttrString(lane, names[i]);
+    }
+    g->inputs = PyErr_Occurred() ? NULL : PyObject_GetAttrString(g->loop, "inputs");
+    g->t = size_of(g->loop, "t");
+    if (PyErr_Occurred()) {
+        return -1;
+    }
+    const Py_ssize_t n = g->P->n;
+    if (get(g->ids, &g->vids, 1, "i", n, "ids") < 0) {
+        return -1;
+    }
+    if (get(g->obs, &g->vobs, 1, "d", n * g->P->d, "obs") < 0) {
+        PyBuffer_Release(&g->vids);
+        return -1;
+    }
+    g->held = 1;
+    g->pending = 1;
+    g->ended = PyMem_Malloc((size_t)(2 * n + 1));
+    g->keep = g->ended ? g->ended + n : NULL;
+    return g->ended ? 0 : (PyErr_NoMemory(), -1);
+}
+
+static void group_clear(Group *g)
+{
+    if (g->held) {
+        PyBuffer_Release(&g->vids);
+        PyBuffer_Release(&g->vobs);
+    }
+    PyMem_Free(g->ended);
+    PyObject *refs[] = {(PyObject *)g->P, g->lane, g->loop, g->recv, g->send,
+                        g->inputs, g->tick, g->ids, g->obs, g->acts};
+    for (int i = 0; i < 10; i++) {
+        Py_XDECREF(refs[i]);
+    }
+}
+
+/* A pool's answer to g's step, as `run` books it: buffers of its ids (int32, equal to the
+ * rows' ids, in order), observations (float32 or float64), rewards (float32 or float64), done
+ * and truncated (bools); 0 with nothing held if it is anything else (a step for Python). */
+static int answer_of(const Group *g, PyObject *ans, Py_buffer v[5], int *obs32, int *rew32)
+{
+    const Py_ssize_t n = g->P->n, counts[5] = {n, n * g->P->d, n, n, n};
+    const char *formats[5][2] = {{"i", "i"}, {"f", "d"}, {"f", "d"}, {"?", "?"}, {"?", "?"}};
+    int got = 0, which[5] = {0};
+    for (; PyTuple_Check(ans) && PyTuple_GET_SIZE(ans) == 5 && got < 5; got++) {
+        PyObject *item = PyTuple_GET_ITEM(ans, got);
+        which[got] = get(item, &v[got], 0, formats[got][0], counts[got], "answer") == 0 ? 0 : 1;
+        if (which[got]) {
+            PyErr_Clear();
+            if (get(item, &v[got], 0, formats[got][1], counts[got], "answer") < 0) {
+                PyErr_Clear();
+                break;
+            }
+        }
+    }
+    if (got == 5 && memcmp(v[0].buf, g->vids.buf, sizeof(int32_t) * (size_t)n) == 0) {
+        *obs32 = !which[1];
+        *rew32 = !which[2];
+        return 1;
+    }
+    for (int i = 0; i < got; i++) {
+        PyBuffer_Release(&v[i]);
+    }
+    return 0;
+}
+
+/* g's step t as `Lockstep.end_step` books it, from an answer held in v: the observations cast
+ * to float64 into the lane's, the rows that end and the others moved to the front of every
+ * live array, the lane's pool ids and observations included. */
+static void book_answer(Group *g, Py_buffer v[5], int obs32, int rew32)
+{
+    Population *P = g->P;
+    const Py_ssize_t n = P->n, d = P->d;
+    double *obs = g->vobs.buf;
+    for (Py_ssize_t i = 0; i < n * d; i++) {
+        obs[i] = obs32 ? (double)((const float *)v[1].buf)[i] : ((const double *)v[1].buf)[i];
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        g->ended[k] = ((const char *)v[3].buf)[k] || ((const char *)v[4].buf)[k];
+    }
+    Py_ssize_t m = book_rows(P, g->t, obs, v[2].buf, rew32, g->ended, g->keep);
+    if (m < n) {
+        compact(g->vids.buf, sizeof(int32_t), n, g->keep);
+        compact(obs, d * (Py_ssize_t)sizeof(double), n, g->keep);
+    }
+}
+
+/* The next step of g's P->n live rows, as `_Lane.send` does: their inputs (`loop.inputs` of
+ * the observations), Algorithm 2 into the lane's `acts`, and the pool's `send(ids, acts)`. */
+static int send_step(Group *g)
+{
+    Population *P = g->P;
+    const Py_ssize_t m = P->n;
+    PyObject *obs = PySequence_GetSlice(g->obs, 0, m);
+    PyObject *acts = obs ? PySequence_GetSlice(g->acts, 0, m) : NULL;
+    PyObject *ids = acts ? PySequence_GetSlice(g->ids, 0, m) : NULL;
+    PyObject *X = ids ? PyObject_CallOneArg(g->inputs, obs) : NULL, *r = NULL;
+    Py_buffer vx, va;
+    if (X != NULL && get(X, &vx, 0, "d", m * P->d, "inputs") == 0) {
+        char mode = acts_mode(P, acts, &va);
+        int ok = mode && act_rows(P, g->vobs.buf, vx.buf, mode, va.buf) == 0;
+        if (mode) {
+            PyBuffer_Release(&va);
+        }
+        PyBuffer_Release(&vx);
+        r = ok ? PyObject_CallFunctionObjArgs(g->send, ids, acts, NULL) : NULL;
+    }
+    g->pending = r != NULL;
+    PyObject *refs[] = {obs, acts, ids, X, r};
+    for (int i = 0; i < 5; i++) {
+        Py_XDECREF(refs[i]);
+    }
+    return g->pending ? 0 : -1;
+}
+
+/* g's step: receive, count (`control.tick`), book, act, send, as `_Lane.step` does. 1 if it
+ * stepped; 0 if the answer is one for Python (in *ans: answered out of order, or of another
+ * format); -1 on an error. */
+static int group_step(Group *g, PyObject **ans)
+{
+    g->pending = 0;
+    *ans = PyObject_CallNoArgs(g->recv);
+    Py_buffer v[5];
+    int obs32 = 0, rew32 = 0;
+    if (*ans == NULL || !answer_of(g, *ans, v, &obs32, &rew32)) {
+        return *ans == NULL ? -1 : 0;
+    }
+    g->t += 1;
+    PyObject *r = g->tick ? PyObject_CallFunction(g->tick, "n", g->P->n) : Py_NewRef(Py_None);
+    if (r != NULL) {
+        book_answer(g, v, obs32, rew32);
+    }
+    for (int i = 0; i < 5; i++) {
+        PyBuffer_Release(&v[i]);
+    }
+    Py_CLEAR(*ans);
+    if (r == NULL) {
+        return -1;
+    }
+    Py_DECREF(r);
+    return g->P->n == 0 || send_step(g) == 0 ? 1 : -1;
+}
+
+/* The error set, as an exception object with its traceback (a new reference). */
+static PyObject *caught(void)
+{
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyErr_NormalizeException(&type, &value, &tb);
+    if (tb != NULL) {
+        PyException_SetTraceback(value, tb);
+    }
+    Py_XDECREF(type);
+    Py_XDECREF(tb);
+    return value;
+}
+
+/* Population.run(lanes) -> (states, at, answer, error): the envpool runner's loop over its
+ * groups of rows (runners.envpool._Lane, each with its step in flight and its lockstep's
+ * compiled population), stepped in turn until every row has ended; each step receives,
+ * counts, books, acts and sends, as `_Lane.step`, the reference, does. A lane is read by
+ * name: `loop` (its `population`, `t`, `control`, `inputs`), `pool_recv`, `pool_send`, `ids`
+ * and `obs` (its live rows' pool ids and observations, compacted here in place) and `acts`
+ * (where actions are written, held while sent). It stops early at an answer for Python (`at`,
+ * that lane's index, and the `answer`) or an error (the exception, not raised); `states` is
+ * (live rows, steps, a step in flight) per lane, where the loop left it. */
+static PyObject *population_run(PyObject *unused, PyObject *lanes)
+{
+    PyObject *seq = PySequence_Fast(lanes, "run: a sequence of lanes"), *ans = NULL, *error = NULL;
+    const Py_ssize_t L = seq ? PySequence_Fast_GET_SIZE(seq) : 0;
+    Group *G = seq ? PyMem_Calloc((size_t)(L ? L : 1), sizeof(Group)) : NULL;
+    int ok = G != NULL || (seq && PyErr_NoMemory());
+    for (Py_ssize_t i = 0; ok && i < L; i++) {
+        ok = group_of(&G[i], PySequence_Fast_GET_ITEM(seq, i)) == 0;
+    }
+    Py_ssize_t at = -1;
+    for (int live = ok; live && error == NULL && at < 0;) {
+        live = 0;
+        for (Py_ssize_t i = 0; i < L && error == NULL && at < 0; i++) {
+            int s = G[i].pending ? group_step(&G[i], &ans) : 1;
+            error = s < 0 ? caught() : NULL;
+            at = s == 0 ? i : -1;
+            live |= G[i].pending;
+        }
+    }
+    PyObject *states = ok ? PyList_New(L) : NULL;
+    for (Py_ssize_t i = 0; states && i < L; i++) {
+        PyList_SET_ITEM(states, i, Py_BuildValue("(nnO)", G[i].P->n, G[i].t, G[i].pending ? Py_True : Py_False));
+    }
+    PyObject *out = states ? Py_BuildValue("(NnOO)", states, at, ans ? ans : Py_None, error ? error : Py_None) : NULL;
+    for (Py_ssize_t i = 0; G != NULL && i < L; i++) {
+        group_clear(&G[i]);
+    }
+    PyMem_Free(G);
+    Py_XDECREF(seq);
+    Py_XDECREF(ans);
+    Py_XDECREF(error);
+    return out;
+}
+
 static PyMethodDef population_methods[] = {
     {"act", (PyCFunction)population_act, METH_VARARGS, "Algorithm 2 for every live row: visits, sums, actions."},
     {"book", (PyCFunction)population_book, METH_VARARGS, "Book a step: returns, ended rows, the others kept."},
+    {"run", (PyCFunction)population_run, METH_O | METH_STATIC, "Step envpool lanes until their rows end."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -179,6 +179,9 @@ class EnvpoolRunner(Runner):
             for lane in lanes:
                 lane.send()
             while lanes:
+                if COMPILED_LOOP and all(lane.compiled() for lane in lanes):
+                    _run_compiled(lanes)
+                    continue
                 for lane in list(lanes):
                     if not lane.step():
                         lanes.remove(lane)
@@ -191,10 +194,32 @@ class EnvpoolRunner(Runner):
 #: least `LANE_MIN_ROWS` rows per group
 LANES = 2
 LANE_MIN_ROWS = 4
+#: step the lanes in the compiled loop (`_step.Population.run`) where it can; False: in
+#: Python (`_Lane.step`), its reference (the same results: tests/test_lane_loop.py)
+COMPILED_LOOP = True
+
+
+def _run_compiled(lanes: list[_Lane]) -> None:
+    """Step `lanes` in the compiled loop until their rows end, an answer needs Python (booked
+    here by `_Lane.finish`) or an error (raised here, once every lane knows where it stands);
+    the lanes still in flight are left in `lanes`."""
+    states, at, answer, error = lanes[0].loop.population.run(lanes)
+    for lane, (n, t, pending) in zip(lanes, states):
+        lane.sync(n, t, pending)
+    if error is not None:
+        raise error
+    if at >= 0:
+        lanes[at].finish(answer)
+    lanes[:] = [lane for lane in lanes if lane.pending]
 
 
 class _Lane:
-    """One group of rows in flight: its pool (env k runs rows[k]) and its lockstep."""
+    """One group of rows in flight: its pool (env k runs rows[k]) and its lockstep.
+
+    `ids` and `obs` are the live rows' pool envs (sorted like `loop.live`) and float64
+    observations, leading rows of this lane's own arrays, moved in place as rows end; the
+    compiled loop (`_step.Population.run`) reads them and `pool_recv`, `pool_send`, `acts`
+    and `loop` by name."""
 
     def __init__(self, runner: EnvpoolRunner, loop: Lockstep, rows: np.ndarray, seeds: np.ndarray) -> None:
         self.pool = runner.make_pool(seeds)
@@ -202,10 +227,11 @@ class _Lane:
         first, info = self.pool.reset()
         self.obs = np.empty((rows.size, first.shape[1]))
         self.obs[info["env_id"]] = first
-        self.ids = np.arange(rows.size, dtype=np.int32)  # the live rows' pool envs, sorted like loop.live
-        self._send, self._recv = step_calls(self.pool)
+        self.ids = np.arange(rows.size, dtype=np.int32)
+        self.pool_send, self.pool_recv = step_calls(self.pool)
         self.pending = False
         self.sent: np.ndarray | None = None  # the actions of the step in flight (`_start`)
+        self.acts: np.ndarray | None = None  # where the compiled loop writes its actions
         loop.join(rows)
 
     def send(self) -> None:
@@ -219,36 +245,60 @@ class _Lane:
         array's memory goes to the next numpy array of its size. Not seen to matter with 1.2.5:
         with the actions freed and their memory refilled at once, 2-group runs still equaled
         1-group runs in 60 repeats."""
-        self._send(self.ids, acts)
+        self.pool_send(self.ids, acts)
         self.sent = acts
         self.pending = True
 
     def step(self) -> bool:
         """Wait for the step, book it and send the next one; whether rows are still live."""
         self.pending = False
-        got, o, r, done, trunc = self._recv()
+        return self.finish(self.pool_recv())
+
+    def finish(self, answer: tuple) -> bool:
+        """Book a received step (the pool's env ids, observations, rewards, done, truncated) and
+        send the next one; whether rows are still live."""
+        got, o, r, done, trunc = answer
         ended = done | trunc
         if got.dtype != self.ids.dtype or got.tobytes() != self.ids.tobytes():
             # a sync pool answers in send order; in case not, reorder
             at = np.searchsorted(self.ids, got)
-            o2, r2, ended2 = np.empty_like(o), np.empty_like(r), np.empty(ended.shape, dtype=bool)
-            o2[at], r2[at], ended2[at] = o, r, ended
-            o, r, ended = o2, r2, ended2
-        obs = o.astype(np.float64)
-        keep = self.loop.end_step(obs, r, ended)  # float32 rewards add exactly to float64
+            r2, ended2 = np.empty_like(r), np.empty(ended.shape, dtype=bool)
+            self.obs[at], r2[at], ended2[at] = o, r, ended
+            r, ended = r2, ended2
+        else:
+            self.obs[...] = o
+        keep = self.loop.end_step(self.obs, r, ended)  # float32 rewards add exactly to float64
         if keep is not None:
-            self.ids, obs = keep_rows(keep, (self.ids, obs))
-        self.obs = obs
+            self.ids, self.obs = keep_rows(keep, (self.ids, self.obs))
         if not self.ids.size:
             return False
         self.send()
         return True
 
+    def compiled(self) -> bool:
+        """Whether the compiled loop can step this lane: a step in flight, and a lockstep whose
+        compiled population writes the pool's actions itself (int32 or clipped float32)."""
+        loop = self.loop
+        if not self.pending or self.sent is None or loop.population is None or loop.acts is np.float64:
+            return False
+        if self.acts is None:
+            self.acts = np.empty((self.ids.size, *self.sent.shape[1:]), loop.acts)
+        return True
+
+    def sync(self, n: int, t: int, pending: bool) -> None:
+        """Where the compiled loop left this lane: n rows live, t steps, a step in flight or not."""
+        if t != self.loop.t:
+            self.loop.stepped(t, n)
+            self.ids, self.obs = self.ids[:n], self.obs[:n]
+            if pending and self.acts is not None:
+                self.sent = self.acts[:n]
+        self.pending = pending
+
     def drain(self) -> None:
         """Receive a step still in flight (its results are dropped)."""
         if self.pending:
             self.pending = False
-            self._recv()
+            self.pool_recv()
 
 
 def step_calls(pool: Any) -> tuple[Callable[[np.ndarray, np.ndarray], None], Callable[[], tuple]]:

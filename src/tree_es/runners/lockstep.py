@@ -181,6 +181,13 @@ class Lockstep:
         self._trim(m)
         return keep
 
+    def stepped(self, t: int, n: int) -> None:
+        """Where a compiled loop that booked this lockstep's steps left it (`_step.Population.run`):
+        t steps, the first n live rows going on (moved there in place)."""
+        self.t = t
+        if n < self.live.size:
+            self._trim(n)
+
     def _book_numpy(self, obs: np.ndarray, rewards: Any, ended: Any) -> np.ndarray | None:
         """`end_step` in numpy: the reference."""
         if isinstance(ended, np.ndarray) and ended.dtype == np.bool_:
