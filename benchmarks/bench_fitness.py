@@ -575,6 +575,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--skip", default="", help="comma-separated sections to skip: policy, workers, envpool, cma")
     p.add_argument("--seed", type=int, default=0, help="seed of the populations and episode seeds")
+    p.add_argument(
+        "--python-loop",
+        action="store_true",
+        help="step envpool's lanes in the Python loop (the compiled loop's reference): what compiling it gains",
+    )
     p.add_argument("--cma-child", default="", help=argparse.SUPPRESS)
     return p
 
@@ -657,11 +662,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     if args.reserve is not None:
         fitness.RESERVE = args.reserve  # read by Evaluator.episodes at every call
+    if args.python_loop:
+        from tree_es.runners import envpool as envpool_backend
+
+        envpool_backend.COMPILED_LOOP = False  # read at every batch; the workers are not in section 3
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(
         f"# tree-es fitness benchmark: {os.cpu_count()} cores, load average {load:.2f} at start, "
         f"population {args.population} x {args.episodes} episodes, {args.repeats} repeats, "
-        f"workers' reserve {fitness.RESERVE:g}"
+        f"workers' reserve {fitness.RESERVE:g}, envpool lanes in the {'Python' if args.python_loop else 'compiled'} loop"
         f"{', QUICK mode (figures meaningless)' if args.quick else ''}"
     )
     figures: list[Figure] = []
