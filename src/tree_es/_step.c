@@ -1,8 +1,10 @@
 /* The compiled lockstep step of a population of trees (tree_es.runners.lockstep says when it
- * runs): Algorithm 2 for every live row with its node visits, observation sums and action, and
- * the step's booking (rewards, the rows that end and their results, the others moved to the
- * front of every live array), over the arrays one `Population` object holds. Optional: without
- * a compiler `Lockstep`'s numpy path, the reference this is tested against, does the same.
+ * runs): Algorithm 2 for every live row with its node visits, observation sums and action
+ * (`act`), and the step's booking (`book`: rewards, the rows that end and their results, the
+ * others moved to the front of every live array), over the arrays one `Population` object
+ * holds; and the envpool runner's loop over its groups of rows stepping them with the same two
+ * (`Population.run`). Optional: without a compiler `Lockstep`'s numpy path and the Python
+ * loop (`runners.envpool._Lane.step`), the references this is tested against, do the same.
  *
  * Bit for bit equal to it: every dot product is numpy's `(w * x).sum(-1)` over a contiguous
  * last axis (the products rounded one by one, then np.add.reduce's order of additions: 0.0

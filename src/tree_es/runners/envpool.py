@@ -167,7 +167,8 @@ class EnvpoolRunner(Runner):
 
         A row's episode depends only on its seed and its own actions, and each group is its
         own lockstep (`Lockstep.twin`, writing into the same results), so the results do not
-        depend on the grouping or on which pool answers first.
+        depend on the grouping or on which pool answers first. The groups step in the compiled
+        loop (`_run_compiled`) where they can, else in Python (`_Lane.step`), its reference.
         """
         n = LANES if rows.size >= LANES * LANE_MIN_ROWS else 1
         cuts = np.linspace(0, rows.size, n + 1).astype(int)
