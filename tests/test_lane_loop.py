@@ -245,3 +245,31 @@ def test_an_abort_leaves_no_step_in_flight(why: str) -> None:
     runner.control.begin()
     again = _run(runner)
     _same(again, _run(FakeRunner(True)))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_lanes_rows_stay_in_its_own_arrays_either_way(compiled: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A lane's pool ids and observations are leading rows of the arrays it was made with, moved
+    in place as rows end, in the compiled loop and in the Python loop alike."""
+    if compiled and lockstep.kernel is None:
+        pytest.skip("the C step kernel is not built")
+    monkeypatch.setattr(backend, "COMPILED_LOOP", compiled)
+    runner = FakeRunner(True, 0, {(8, 2)})
+    layout, W, seeds = _population(True, "linear", 3, 2)
+    loop = lockstep.Lockstep(layout, W, runner.adapter("linear"), np.int32, True, arrays=True)
+    lane = backend._Lane(runner, loop, np.arange(6), seeds)
+    ids, obs = lane.ids, lane.obs
+
+    def in_place() -> bool:
+        return all(a is own or a.base is own for a, own in ((lane.ids, ids), (lane.obs, obs)))
+
+    lane.send()
+    lanes = [lane]
+    if compiled:
+        assert lane.compiled()
+        backend._run_compiled(lanes)
+    else:
+        while lane.step():
+            assert in_place()
+    assert in_place() and lane.ids.size == 0 and not lane.pending
+    assert (loop.results.lengths > 0).all() and loop.results.nonfinite.sum() == 1
