@@ -1,4 +1,4 @@
-"""Training episodes that teach walking (fitness.shaping, runners.lockstep.Shaping): falls
+"""Training episodes that teach walking (fitness.shaping, runners.episodes.Shaping): falls
 re-priced and episodes ended when the hull stops moving forward, in training only; the
 distances and falls of watched episodes; validation and test episodes never shaped."""
 
