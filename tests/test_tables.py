@@ -14,7 +14,9 @@ from tree_es import config
 from tree_es.experiments import load_experiments
 from tree_es.study import latex, tables
 from tree_es.study.aggregate import write_aggregates
+from tree_es.study.latex import tex_escape
 from tree_es.study.paper import setup_prose
+from tree_es.study.tables.hyperparameters import _hyper_value
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +185,7 @@ def test_hyperparameter_table_lists_the_config_in_force():
     experiments = load_experiments(ROOT / "config" / "experiments.tsv", check_envs=False)
     tex = tables.hyperparameter_latex(experiments, "config/experiments.tsv")
     for e in experiments:
-        name = tables.tex_escape(e.name)
+        name = tex_escape(e.name)
         assert any(cell in tex for cell in (f" & {name}", f"{name} & ", f"\\rotatebox{{70}}{{{name}}}"))
     assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps & " in tex
     assert r"\texttt{sigma0} = 0.5" in tex  # constant over the table: in the note
@@ -200,14 +202,11 @@ def test_hyperparameter_zeros_are_named():
     assert r"\texttt{nsteps} = env limit" in tex and r"\texttt{max\_generations} = none" in tex
     assert r"\texttt{growth\_sigma} = sigma0" in tex and "env limit: the environment's own time limit" in tex
     specs = config.specs()
-    assert (
-        tables._hyper_value(specs["popsize"], 0) == "pycma default"
-        and tables._hyper_value(specs["popsize"], 40) == "40"
-    )
-    assert tables._hyper_value(specs["init_depth"], 0) == "0 (one leaf)"
-    assert tables._hyper_value(specs["init_depth"], 1) == "1"
-    assert tables._hyper_value(specs["solve_threshold"], None) == "spec"  # JSON's null for nan
-    assert tables._hyper_value(specs["solve_threshold"], 475.0) == "475"
+    assert _hyper_value(specs["popsize"], 0) == "pycma default" and _hyper_value(specs["popsize"], 40) == "40"
+    assert _hyper_value(specs["init_depth"], 0) == "0 (one leaf)"
+    assert _hyper_value(specs["init_depth"], 1) == "1"
+    assert _hyper_value(specs["solve_threshold"], None) == "spec"  # JSON's null for nan
+    assert _hyper_value(specs["solve_threshold"], 475.0) == "475"
 
 
 def test_special_values_are_written_as_their_field_declares() -> None:
@@ -217,16 +216,16 @@ def test_special_values_are_written_as_their_field_declares() -> None:
     for spec in specs.values():
         for v, sp in spec.special.items():
             if sp.cell:
-                assert tables._hyper_value(spec, v) == sp.cell
+                assert _hyper_value(spec, v) == sp.cell
             assert (sp.meaning in spec.allowed()) == (not spec._plain_ok(v)), spec.name
-    assert [tables._hyper_value(specs[k], 0) for k in ("nsteps", "max_generations", "growth_sigma")] == [
+    assert [_hyper_value(specs[k], 0) for k in ("nsteps", "max_generations", "growth_sigma")] == [
         "env limit",
         "none",
         "sigma0",
     ]
-    assert tables._hyper_value(specs["restart_patience"], 0) == "0"  # no cell word: the value itself
-    assert tables._hyper_value(specs["fall_penalty"], None) == "env's own"  # nan, as to_dict writes it
-    assert tables._hyper_value(specs["fall_penalty"], -10.0) == "-10"
+    assert _hyper_value(specs["restart_patience"], 0) == "0"  # no cell word: the value itself
+    assert _hyper_value(specs["fall_penalty"], None) == "env's own"  # nan, as to_dict writes it
+    assert _hyper_value(specs["fall_penalty"], -10.0) == "-10"
     frame = pd.DataFrame({"popsize": [0, 40]})
     assert setup_prose.config_phrase(frame, "popsize", "int") == specs["popsize"].special[0].prose + " or 40"
 
