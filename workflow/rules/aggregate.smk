@@ -1,14 +1,17 @@
-# Gather the run folders into results/summary.csv, curves.csv and missing.csv.
-# With partial=true only the run folders that exist are inputs, so nothing is trained.
+# Gather the run folders into summary.csv, curves.csv and missing.csv: one environment's runs
+# in results/envs/{slug}/ (what its figures, tables, rollouts and readouts read), every run in
+# results/ (what the files across environments read). With partial=true only the run folders
+# that exist are inputs, so nothing is trained.
 
 
 localrules:
     aggregate,
+    aggregate_env,
 
 
 rule aggregate:
     input:
-        run_files,
+        PLAN.run_files(),
     output:
         summary=report(
             "results/summary.csv",
@@ -23,7 +26,23 @@ rule aggregate:
     conda:
         "../envs/tree-es.yaml"
     params:
-        expected=[{**run, "path": run_dir(run["experiment"], run["seed"])} for run in expected_runs()],
-        code=AGGREGATE_CODE,
+        expected=PLAN.expected(),
+        code=pipeline.code("aggregate"),
+    script:
+        "../scripts/aggregate.py"
+
+
+rule aggregate_env:
+    input:
+        lambda wildcards: PLAN.run_files(wildcards.slug),
+    output:
+        **PLAN.aggregate_files("{slug}"),
+    log:
+        "logs/aggregate/{slug}.log",
+    conda:
+        "../envs/tree-es.yaml"
+    params:
+        expected=lambda wildcards: PLAN.expected(wildcards.slug),
+        code=pipeline.code("aggregate"),
     script:
         "../scripts/aggregate.py"

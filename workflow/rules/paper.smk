@@ -27,7 +27,7 @@ rule numbers:
     input:
         summary="results/summary.csv",
         curves="results/curves.csv",
-        primary=PRIMARY_FAMILY,
+        primary=pipeline.PRIMARY_FAMILY,
     output:
         "paper/generated/numbers.tex",
     log:
@@ -39,7 +39,7 @@ rule numbers:
         alpha=config["stats"]["alpha"],
         seed=config["stats"]["seed"],
         sanity_checks=config["sanity_checks"],
-        code=NUMBERS_CODE,
+        code=pipeline.code("numbers"),
     script:
         "../scripts/paper_numbers.py"
 
@@ -48,8 +48,8 @@ rule sections:
     input:
         summary="results/summary.csv",
         missing="results/missing.csv",
-        figures=chapter_figures,
-        tables=chapter_tables,
+        figures=PLAN.chapter_figures(),
+        tables=PLAN.chapter_tables(),
     output:
         sections="paper/generated/results_sections.tex",
         setup="paper/generated/setup_envs.tex",
@@ -59,31 +59,32 @@ rule sections:
         "../envs/tree-es.yaml"
     params:
         base=lambda wildcards, output: os.path.dirname(os.path.dirname(output.sections)),  # paper/
-        code=SECTIONS_CODE,
+        code=pipeline.code("sections"),
     script:
         "../scripts/paper_sections.py"
 
 
 rule rollout:
     input:
-        summary="results/summary.csv",
+        summary=PLAN.aggregate_files("{slug}")["summary"],
+        runs=lambda wildcards: PLAN.run_files(wildcards.slug),
     output:
         pdf=report(
             "paper/figures/rollout_{slug}.pdf",
             caption="../report/rollout_filmstrip.rst",
-            category=rollout_category,
+            category=env_category,
             labels={"figure": "rollout", "format": "PDF"},
         ),
         png=report(
             "paper/figures/rollout_{slug}.png",
             caption="../report/rollout_filmstrip.rst",
-            category=rollout_category,
+            category=env_category,
             labels={"figure": "rollout", "format": "PNG"},
         ),
         gif=report(
             "paper/figures/rollout_{slug}.gif",
             caption="../report/rollout_gif.rst",
-            category=rollout_category,
+            category=env_category,
             labels={"figure": "rollout", "format": "GIF"},
         ),
     log:
@@ -91,23 +92,23 @@ rule rollout:
     conda:
         "../envs/tree-es.yaml"
     params:
-        runs_dir="results/runs",
         frames=PAPER["rollout_frames"],
         gif_frames=PAPER["gif_frames"],
         gif_fps=PAPER["gif_fps"],
-        code=ROLLOUT_CODE,
+        code=pipeline.code("rollout"),
     script:
         "../scripts/rollout.py"
 
 
 rule rollouts:
     input:
-        rollout_files(),
+        PLAN.rollout_files(),
 
 
 rule tree_rules:
     input:
-        summary="results/summary.csv",
+        summary=PLAN.aggregate_files("{slug}")["summary"],
+        runs=lambda wildcards: PLAN.run_files(wildcards.slug),
     output:
         "paper/tables/rules_{slug}.tex",
     log:
@@ -115,9 +116,8 @@ rule tree_rules:
     conda:
         "../envs/tree-es.yaml"
     params:
-        runs_dir="results/runs",
         episodes=PAPER["readout_episodes"],
-        code=READOUT_CODE,
+        code=pipeline.code("readout"),
     script:
         "../scripts/readout.py"
 
@@ -127,29 +127,30 @@ rule tree_rules:
 rule switches:
     input:
         summary="results/summary.csv",
+        runs=PLAN.run_files(),
     output:
-        SWITCHES_TABLE,
+        pipeline.SWITCHES_TABLE,
     log:
         "logs/readout/switches.log",
     conda:
         "../envs/tree-es.yaml"
     params:
-        runs_dir="results/runs",
         episodes=SWITCH_EPISODES,
         long_episodes=SWITCH_EPISODES_LONG,
-        code=SWITCHES_CODE,
+        code=pipeline.code("switches"),
     script:
         "../scripts/switches.py"
 
 
 rule animation:
     input:
-        summary="results/summary.csv",
+        summary=PLAN.aggregate_files("{slug}")["summary"],
+        runs=lambda wildcards: PLAN.run_files(wildcards.slug),
     output:
         report(
             "paper/figures/animation_{slug}.gif",
             caption="../report/animation.rst",
-            category=rollout_category,
+            category=env_category,
             labels={"figure": "tree and rollout", "format": "GIF"},
         ),
     log:
@@ -157,16 +158,15 @@ rule animation:
     conda:
         "../envs/tree-es.yaml"
     params:
-        runs_dir="results/runs",
         frames=PAPER["animation_frames"],
-        code=READOUT_CODE,
+        code=pipeline.code("readout"),
     script:
         "../scripts/readout.py"
 
 
 rule readouts:
     input:
-        readout_files(),
+        PLAN.readout_files(),
 
 
 rule paper:
@@ -176,9 +176,9 @@ rule paper:
         numbers="paper/generated/numbers.tex",
         sections="paper/generated/results_sections.tex",
         setup="paper/generated/setup_envs.tex",
-        figures=chapter_figures,
-        tables=chapter_tables,
-        rollouts=rollout_files(),
+        figures=PLAN.chapter_figures(),
+        tables=PLAN.chapter_tables(),
+        rollouts=PLAN.rollout_files(),
         latex=latex_or_stop,
     output:
         report("paper/thesis.pdf", caption="../report/paper_thesis.rst", category="Thesis"),

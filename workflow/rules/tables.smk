@@ -1,43 +1,36 @@
-# Tables of the results chapter (paper/tables/*.tex, booktabs) and results/summary.md; the
-# hyperparameters of the main and the shipped tables; a growth comparison per env with growth rows.
-# They rerun when results/, the experiments table or the code they run change (TABLE_CODE:
-# tree_es.study.tables and everything it imports); none of them trains.
-from tree_es.study.tables import TABLES
+# Tables of the results chapter (paper/tables/*.tex, booktabs) and results/summary.md: one rule
+# per kind of the table registry (tree_es.study.table_registry.TABLES), per environment
+# (results_{slug}.tex; growth_{slug}.tex for envs with growth rows, reading that env's
+# aggregates) or over all of them (the pre-registered primary family, config/primary.yaml, and
+# the aggregate on the random policy's anchors among them); the hyperparameters of the main and
+# the shipped tables. They rerun when what they read or the code they run changes; none of them
+# trains.
+from tree_es.study.table_registry import TABLES
 
-# The pre-registered primary family (tree_es.study.primary): the chapter's only verdicts.
-PRIMARY_FAMILY = "config/primary.yaml"
+for kind in TABLES.values():
 
-
-rule tables_results:
-    input:
-        summary="results/summary.csv",
-        missing="results/missing.csv",
-        experiments=config["experiments"],
-        shipped=SHIPPED_TABLES,
-        schema=EXPERIMENTS_SCHEMA,
-        primary=PRIMARY_FAMILY,
-        anchors=RANDOM_POLICY,
-    output:
-        **{name: f"paper/tables/{name}.tex" for name in TABLES},
-        markdown="results/summary.md",
-        per_env=expand("paper/tables/results_{slug}.tex", slug=SLUGS),
-        growth=expand("paper/tables/growth_{slug}.tex", slug=GROWTH_SLUGS),
-    log:
-        "logs/tables.log",
-    localrule: True
-    conda:
-        "../envs/tree-es.yaml"
-    params:
-        slugs=SLUGS,
-        growth_slugs=GROWTH_SLUGS,
-        stats=config["stats"],
-        sanity_checks=config["sanity_checks"],
-        code=TABLE_CODE,
-    script:
-        "../scripts/tables.py"
+    rule:
+        name:
+            f"table_{kind.name}"
+        input:
+            **PLAN.table_inputs(kind, schema=EXPERIMENTS_SCHEMA),
+        output:
+            kind.path,
+        log:
+            f"logs/tables/{kind.stem}.log",
+        localrule: True
+        conda:
+            "../envs/tree-es.yaml"
+        # the script reads the kind off the rule's name (a param "results" would look like a path
+        # prefix of results/summary.csv to snakemake --lint)
+        params:
+            options=PLAN.table_options,
+            code=pipeline.code("tables"),
+        script:
+            "../scripts/table.py"
 
 
 rule tables:
     input:
-        table_files(),
+        PLAN.table_files(),
     localrule: True

@@ -3,10 +3,10 @@
 
 rule train:
     output:
-        log=f"{RUN_DIR}/log.csv",
-        tree=f"{RUN_DIR}/tree.json",
-        eval=f"{RUN_DIR}/eval.csv",
-        run=f"{RUN_DIR}/run.json",
+        log=f"{pipeline.RUN_DIR}/log.csv",
+        tree=f"{pipeline.RUN_DIR}/tree.json",
+        eval=f"{pipeline.RUN_DIR}/eval.csv",
+        run=f"{pipeline.RUN_DIR}/run.json",
     log:
         "logs/train/{experiment}/seed{seed}.log",
     benchmark:
@@ -16,9 +16,9 @@ rule train:
     threads: config["train"]["threads"]
     resources:
         mem_mb=config["train"]["mem_mb"],
-        runtime=train_runtime,
+        runtime=lambda wildcards, threads: PLAN.train_runtime(wildcards.experiment, threads),
     params:
-        config=run_config,
+        config=lambda wildcards: PLAN.run_config(wildcards.experiment, int(wildcards.seed)),
         # outside the outputs, so a crashed or killed job resumes instead of starting over
         checkpoint="results/checkpoints/{experiment}/seed{seed}.ckpt",
         progress=config["train"]["progress"],

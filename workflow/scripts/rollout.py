@@ -3,6 +3,7 @@
 import contextlib
 import logging
 
+from tree_es.pipeline import runs_folder
 from tree_es.study.rollout import rollout_best
 
 with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
@@ -10,7 +11,7 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
     run = rollout_best(
         snakemake.input.summary,
         snakemake.wildcards.slug,
-        snakemake.params.runs_dir,
+        runs_folder(snakemake.input.runs),
         snakemake.output.pdf,
         snakemake.output.png,
         snakemake.output.gif,

@@ -4,6 +4,7 @@ import contextlib
 import logging
 import time
 
+from tree_es.pipeline import runs_folder
 from tree_es.study.switches import write_switches
 
 with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
@@ -11,7 +12,7 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
     start = time.perf_counter()
     switches = write_switches(
         snakemake.input.summary,
-        snakemake.params.runs_dir,
+        runs_folder(snakemake.input.runs),
         snakemake.output[0],
         n_episodes=snakemake.params.episodes,
         long_episodes=snakemake.params.long_episodes,
