@@ -111,6 +111,8 @@ def test_what_each_aggregate_reads_and_expects(work):
 
 
 def test_partial_reads_only_the_runs_that_exist_and_trains_nothing(work):
+    assert not pipeline.plan(_config(partial="false")).partial
+    assert pipeline.plan(_config(partial="true")).partial  # as --config partial=true gives it
     p = pipeline.plan(_config(partial=True))
     assert p.run_targets() == []
     assert p.run_files("CartPole-v1") == _files(("cp_tree", 100))

@@ -151,8 +151,9 @@ class Plan:
     # ---- rows and runs ----------------------------------------------------------------------
     @property
     def partial(self) -> bool:
-        """Draw from the run folders that exist, never train (config partial)."""
-        return bool(self.config["partial"])
+        """Draw from the run folders that exist, never train (config partial: true, or the
+        text "true" that `--config partial=true` gives)."""
+        return self.config["partial"] in (True, "true")
 
     def exists(self, experiment: str, seed: int) -> bool:
         """Whether the run has a run.json (when planned)."""

@@ -10,11 +10,12 @@ properties:
     default: config/experiments.tsv
     description: path of the experiments table (TSV), relative to the working directory
   partial:
-    type: boolean
+    enum: [true, false, "true", "false"]
     default: false
     description: >
-      aggregate, draw and tabulate only the runs that exist, never train; set by the
-      --keep-going fallback, or by hand (--config partial=true) to redraw incomplete results
+      aggregate, draw and tabulate only the runs that exist, never train; set it
+      (--config partial=true, which the command line passes as the text "true") to draw
+      incomplete results, e.g. after a failed run
   shipped:
     type: array
     items:
