@@ -72,7 +72,15 @@ def test_relative_and_absolute_imports_are_followed(tmp_path):
 
 TABLE = "experiment\tenv\tmodel\tleaf\tseeds\ntl\tCartPole-v1\ttree\tlinear\t2\nmlp\tCartPole-v1\tmlp\t\t2\n"
 TARGETS = ("figures", "tables", "paper/generated/numbers.tex")
-STUDY_RULES = {"tables_results", "numbers", "figure_curves", "figure_scores", "figure_iqm", "figure_poi"}
+STUDY_RULES = {
+    "table_stats",
+    "table_results_env",
+    "numbers",
+    "figure_curves",
+    "figure_scores",
+    "figure_iqm",
+    "figure_poi",
+}
 
 
 def _snakemake(work: Path, *args: str) -> subprocess.CompletedProcess:

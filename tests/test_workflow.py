@@ -1,10 +1,12 @@
 """The Snakemake workflow, run in a copy of the repository's workflow in tmp_path.
 
 (a) adding a row to the table schedules only that row's training runs (plus the aggregates,
-figures and tables that read them); (b) a broken table stops Snakemake before any job with
-messages naming file, line, experiment and column; (c) --keep-going with a crashing run still
-writes the summary, figures and tables and lists the crashed run in results/missing.csv;
-(d) config/test.yaml end to end, for real, producing every figure and table.
+figures and tables that read them), and on the default config nothing drawn per environment
+of another environment; (b) a broken table stops Snakemake before any job with messages
+naming file, line, experiment and column; (c) after a crashing run under --keep-going,
+partial=true writes the summary, figures and tables from the other runs and lists the crashed
+run in results/missing.csv; (d) config/test.yaml end to end, for real, producing every figure
+and table.
 """
 
 from __future__ import annotations
@@ -83,8 +85,63 @@ def test_adding_a_row_schedules_only_its_runs(tmp_path):
     out = after.stdout + after.stderr
     assert train_jobs(out) == {("cartpole_new", 100), ("cartpole_new", 101)}
     counts = job_counts(out)
-    assert counts["train"] == 2 and counts["aggregate"] == 1 and counts["tables_results"] == 1
+    assert counts["train"] == 2 and counts["aggregate"] == 1 and counts["table_results"] == 1
     assert {r for r in counts if r.startswith("figure_")} >= {"figure_curves", "figure_scores", "figure_across"}
+
+
+def _jobs(output: str) -> list[tuple[str, str]]:
+    """(rule, wildcards) of every job in a dry run's output."""
+    jobs = re.findall(r"^(?:local)?rule (\w+):\n((?:    .*\n)+)", output, re.M)
+    return [(rule, (re.search(r"wildcards: (.*)", body) or [None, ""])[1]) for rule, body in jobs]
+
+
+ACROSS_ENVS = {
+    # read every run, so a new row of any env reruns them: results/summary.csv (curves, missing),
+    # the figures and tables over all envs, the switch table (it replays every main run), the
+    # chapter's macros and sections, the PDF and the default target
+    "aggregate",
+    "figure_across",
+    *(f"table_{k}" for k in ("results", "stats", "poi", "primary", "aggregate", "growth_counts", "markdown")),
+    "table_hyperparameters",  # lists the experiments table
+    "switches",
+    "numbers",
+    "sections",
+    "paper",
+    "all",
+}
+
+
+@pytest.mark.slow  # about a minute (three minutes on a busy machine): four dry runs of the default config
+def test_a_new_lander_row_redraws_only_lander(tmp_path):
+    """Every output of the default config (shipped runs included) up to date, then a copy of a
+    LunarLander row under a new name: its train jobs, LunarLander's aggregates, figures, tables,
+    rollout and readouts, and what is drawn across environments; nothing of another env."""
+    work = copy_workflow(tmp_path / "wf")
+    shutil.copytree(ROOT / "results/runs", work / "results/runs")
+    dry = snakemake(work, "-n")
+    assert dry.returncode == 0, dry.stderr[-3000:]
+    for line in re.findall(r"^    output: (.*)$", dry.stdout, re.M):
+        for name in line.split(", "):
+            (work / name).parent.mkdir(parents=True, exist_ok=True)
+            (work / name).touch()
+    touched = snakemake(work, "--touch", "--cores", "1")  # mtimes in the DAG's order
+    assert touched.returncode == 0, touched.stderr[-3000:]
+    assert "Nothing to be done" in (lambda r: r.stdout + r.stderr)(snakemake(work, "-n"))
+
+    table = work / "config/experiments.tsv"
+    row = next(line for line in table.read_text().splitlines() if line.startswith("lander_tree_linear\t"))
+    with open(table, "a") as f:
+        f.write("lander_copy" + row[len("lander_tree_linear") :] + "\n")
+    after = snakemake(work, "-n")
+    out = after.stdout + after.stderr
+    assert after.returncode == 0, out[-3000:]
+    jobs = _jobs(out)
+    assert train_jobs(out) == {("lander_copy", s) for s in range(100, 105)}
+    per_env = {(rule, wildcards) for rule, wildcards in jobs if wildcards.startswith("slug=")}
+    assert {w for _, w in per_env} == {"slug=LunarLander-v3"}
+    assert {r for r, _ in per_env} >= {"aggregate_env", "figure_curves", "rollout", "animation", "tree_rules"}
+    assert {r for r, w in jobs if not w} <= ACROSS_ENVS
+    assert sum(job_counts(out).values()) == len(jobs) == 35, sorted(job_counts(out).items())
 
 
 def test_the_switch_table_is_one_of_the_chapters_tables(tmp_path):
@@ -177,30 +234,28 @@ write_fake_run(Path(snakemake.output.run).parent, model=cfg["model"], leaf=cfg["
 '''
 
 
-@pytest.mark.slow  # about 30 s: a real Snakemake run with a crashing job (.ci/run runs it)
-def test_keep_going_draws_figures_and_tables_from_the_runs_that_exist(tmp_path):
+@pytest.mark.slow  # about 40 s: real Snakemake runs with a crashing job (.ci/run runs it)
+def test_after_a_crash_partial_draws_figures_and_tables_from_the_runs_that_exist(tmp_path):
     work = copy_workflow(tmp_path / "wf")
     (work / "workflow/scripts/train.py").write_text(FAKE_TRAIN.format(tests=str(ROOT / "tests")))
     (work / "crash.flag").touch()
     (work / "config/kg.tsv").write_text(
         "experiment\tenv\tmodel\tleaf\tseeds\nok\tCartPole-v1\ttree\tlinear\t2\ncrash\tCartPole-v1\tmlp\t\t2\n"
     )
-    result = snakemake(
-        work,
-        "--keep-going",
-        "--configfile",
-        "config/test.yaml",
-        "--config",
-        "experiments=config/kg.tsv",
-        "--",
-        "figures",
-        "tables",
-    )
+    config = ("--configfile", "config/test.yaml", "--config", "experiments=config/kg.tsv")
+    result = snakemake(work, "--keep-going", *config, "--", "figures", "tables")
     out = result.stdout + result.stderr
-    assert result.returncode != 0  # the crash is still reported
+    assert result.returncode != 0  # the crash is reported
     assert "simulated crash of crash/seed101" in out
-    assert "1 of 4 training runs failed or did not run" in out
+    assert len(list(work.glob("results/runs/*/seed*/run.json"))) == 3  # the other runs went on
+    assert not (work / "results/summary.csv").exists()  # downstream of the crash: nothing drawn by itself
+
+    # the user's choice: draw from the runs that exist
+    partial = snakemake(work, *config, "partial=true", "--", "figures", "tables")
+    out = partial.stdout + partial.stderr
+    assert partial.returncode == 0, out[-3000:]
     assert "1 of 4 runs are missing (crash/seed101)" in out
+    assert "rule train" not in out
     summary = pd.read_csv(work / "results/summary.csv")
     assert sorted(zip(summary["experiment"], summary["seed"])) == [("crash", 100), ("ok", 100), ("ok", 101)]
     missing = pd.read_csv(work / "results/missing.csv")
@@ -213,18 +268,10 @@ def test_keep_going_draws_figures_and_tables_from_the_runs_that_exist(tmp_path):
 
     # fixed: the next run trains only the missing run and redraws from complete results
     (work / "crash.flag").unlink()
-    dry = snakemake(
-        work,
-        "-n",
-        "--configfile",
-        "config/test.yaml",
-        "--config",
-        "experiments=config/kg.tsv",
-        "--",
-        "figures",
-        "tables",
-    )
-    assert train_jobs(dry.stdout + dry.stderr) == {("crash", 101)}
+    dry = snakemake(work, "-n", *config, "--", "figures", "tables")
+    out = dry.stdout + dry.stderr
+    assert train_jobs(out) == {("crash", 101)}
+    assert job_counts(out)["figure_curves"] == 1
 
 
 # ---- (d) end to end -------------------------------------------------------------------------
