@@ -76,6 +76,7 @@ def test_rows_runs_and_environments(work):
     ]
     assert p.env_name("Acrobot-v1") == "Acrobot-v1"
     assert pipeline.alternatives(["a.b", "c"]) == r"a\.b|c"
+    assert pipeline.alternatives([]) == "(?!)"
 
 
 def test_a_shipped_table_without_runs_is_not_reported(work):
@@ -114,7 +115,7 @@ def test_partial_reads_only_the_runs_that_exist_and_trains_nothing(work):
     assert not pipeline.plan(_config(partial="false")).partial
     assert pipeline.plan(_config(partial="true")).partial  # as --config partial=true gives it
     p = pipeline.plan(_config(partial=True))
-    assert p.run_targets() == []
+    assert p.run_targets() == [] and p.experiment == {}  # the train rule matches no run
     assert p.run_files("CartPole-v1") == _files(("cp_tree", 100))
     assert p.run_files("Pendulum-v1") == []
     assert len(p.expected()) == 8  # the others are named in missing.csv

@@ -86,8 +86,9 @@ def runs_folder(files: Sequence[str | Path]) -> str:
 
 
 def alternatives(values: Iterable[str]) -> str:
-    """A regex matching exactly these values (a wildcard constraint)."""
-    return "|".join(re.escape(v) for v in values)
+    """A regex matching exactly these values (a wildcard constraint); none: one that matches
+    nothing (Snakemake takes an empty constraint for no constraint)."""
+    return "|".join(re.escape(v) for v in values) or "(?!)"
 
 
 def _shipped_paths(config: Mapping[str, Any]) -> list[str]:
@@ -186,8 +187,9 @@ class Plan:
 
     @property
     def experiment(self) -> dict[str, Experiment]:
-        """The trained rows by name: the train rule's experiments."""
-        return {e.name: e for e in self.experiments}
+        """The trained rows by name: the train rule's experiments (none with partial=true, so
+        that no train job can be scheduled, not even for a run folder that looks stale)."""
+        return {} if self.partial else {e.name: e for e in self.experiments}
 
     def _rows(self, slug: str | None) -> list[tuple[Experiment, bool]]:
         rows = [*((e, False) for e in self.experiments), *((e, True) for e in self.shipped)]
