@@ -172,17 +172,21 @@ def test_workflow_finds_targets_without_argv_and_has_true_comments() -> None:
 
 
 def test_no_learning_side_module_imports_the_study_side() -> None:
+    """tree_es.pipeline, the workflow's plan, stands above both sides (it reads the figure and
+    table registries as the Snakefile does); no learning-side module imports it either."""
     import ast
 
     package = Path(tree_es.__file__).parent
     for path in package.rglob("*.py"):
-        if "study" in path.relative_to(package).parts:
+        if "study" in path.relative_to(package).parts or path == package / "pipeline.py":
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             names = []
             if isinstance(node, ast.ImportFrom):
                 names = [("." * node.level) + (node.module or "")]
+                names += [f"{names[0]}.{a.name}" for a in node.names]
             elif isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             for name in names:
-                assert "study" not in name.split("."), f"{path.name} imports {name}"
+                parts = name.split(".")
+                assert "study" not in parts and "pipeline" not in parts, f"{path.name} imports {name}"
