@@ -4,9 +4,10 @@ Each `TableKind` names the file it writes (per environment: `{slug}` in its path
 environments get it, what it reads besides the aggregates (the experiments tables, the primary
 family config/primary.yaml, the random policy's returns results/random_policy.csv), and its
 text function (one signature: `TableData`, env slug or None, `TableOptions` -> str), which
-calls the formatting functions of `tree_es.study.tables`. One Snakemake rule per kind (workflow/rules/tables.smk)
-and the target lists (`tree_es.pipeline`) derive from `TABLES`; `write_table` is what a
-rule's script calls. Adding a table kind is one entry here plus its function in tables.
+calls the formatting functions of `tree_es.study.tables`. One Snakemake rule per kind
+(workflow/rules/tables.smk) and the target lists (`tree_es.pipeline`) derive from `TABLES`;
+`write_table` is what a rule's script calls. Adding a table kind is one entry here plus its
+function in tables.
 
 The comparison's tables read role model rows only; growth tables every row
 (`tree_es.study.aggregate.main_runs`), as `tree_es.study.tables.write_tables` does.
