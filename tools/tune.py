@@ -10,6 +10,7 @@ A run folder that exists is skipped; an interrupted run resumes from its checkpo
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -18,6 +19,8 @@ from pathlib import Path
 
 from tree_es.experiments import load_experiments
 from tree_es.records import json_text
+
+TOOLS = Path(__file__).resolve().parent
 
 
 def _train(cfg_file: Path, out: Path, log: Path) -> int:
@@ -35,6 +38,13 @@ def _train(cfg_file: Path, out: Path, log: Path) -> int:
     ]
     with log.open("a") as f:
         return subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
+
+
+def _sign(folder: Path) -> None:
+    """Add run.json's digest where the training code predates it (a frozen worktree's older
+    tree-es), with this checkout's tools/run_digests.py and package, so readers accept the run."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    subprocess.run([sys.executable, str(TOOLS / "run_digests.py"), str(folder.resolve())], env=env, cwd=TOOLS.parent)
 
 
 def _commit(folder: Path, message: str) -> None:
@@ -84,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.time()
         code = _train(cfg_file, folder, work / f"{tag}.log")
         print(f"{tag}: exit {code} after {time.time() - t0:.0f} s", flush=True)
+        if code == 0:
+            _sign(folder)
         if code == 0 and args.commit:
             _commit(folder, f"Tuning run {folder.parent.name}/{folder.name} ({args.table})")
 
