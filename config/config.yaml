@@ -14,6 +14,7 @@ partial: false
 # ship with the project; config/walker.yaml, --config experiments=config/growth_lander.tsv and the
 # command in config/growth_walker.tsv train them). Missing runs are named in the chapter.
 shipped:
+  - config/study.tsv
   - config/walker.tsv
   - config/growth_walker.tsv
   - config/growth_lander.tsv

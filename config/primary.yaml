@@ -40,5 +40,11 @@ comparisons:
     registered: false
     env: BipedalWalkerHardcore-v3
   - name: pendulum
-    registered: false
+    registered: true
     env: Pendulum-v1
+    tree: study_pendulum_tree_perceptron
+    baseline: study_pendulum_linear
+    statistic: mean
+    alternative: two-sided
+    reason: the hypothesis predicts no advantage of a discontinuous model on a continuous task, so either direction is a finding
+    seeds: 10
