@@ -64,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("out", type=Path)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--commit", action="store_true", help="git add and commit each finished run folder")
+    p.add_argument("--what", default="Tuning run", help="the commit message's first words (default: Tuning run)")
     p.add_argument("--only", nargs="*", default=None, help="experiment names to run (default: all)")
     p.add_argument(
         "--by-seed",
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         if code == 0:
             _sign(folder)
         if code == 0 and args.commit:
-            _commit(folder, f"Tuning run {folder.parent.name}/{folder.name} ({args.table})")
+            _commit(folder, f"{args.what} {folder.parent.name}/{folder.name} ({args.table})")
 
     with ThreadPoolExecutor(args.jobs) as pool:
         list(pool.map(one, runs))
