@@ -5,8 +5,13 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 from tree_es.cli import main
-from tree_es.retrain import differences
+from tree_es.retrain import differences, retrain
+from tree_es.study.primary import load_family
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_a_run_retrains_to_the_same_files_and_a_changed_file_is_named(tmp_path: Path, capsys) -> None:
@@ -30,3 +35,24 @@ def test_a_run_retrains_to_the_same_files_and_a_changed_file_is_named(tmp_path: 
     lines[2] = ",".join(cells)
     (c / "log.csv").write_text("\n".join(lines) + "\n")
     assert differences(a, c) == ["eval.csv", "log.csv (from generation 2)"]
+
+
+PRIMARY_ARMS = [
+    (comparison.name, arm)
+    for comparison in load_family(ROOT / "config" / "primary.yaml").registered
+    for arm in (str(comparison.tree), str(comparison.baseline))
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("comparison", "arm"), PRIMARY_ARMS, ids=[f"{c}-{a}" for c, a in PRIMARY_ARMS])
+def test_a_shipped_run_of_each_primary_arm_retrains_to_the_same_files(
+    comparison: str, arm: str, tmp_path: Path
+) -> None:
+    # the shipped run was trained on another machine than (most of) those this runs on: the
+    # pinned BLAS kernels (tree_es._kernels) make the files the same on every AVX2 x86-64 CPU
+    shipped = sorted((ROOT / "results" / "runs" / arm).glob("seed*/run.json"))
+    if not shipped:
+        pytest.skip(f"{comparison}: no run of {arm} has shipped yet")
+    record, differ = retrain(shipped[0].parent, tmp_path / "again")
+    assert differ == [], f"{shipped[0].parent} retrained on {record['machine'].get('cpu')}: {differ} differ"
