@@ -304,10 +304,14 @@ def test_primary_table_rows_are_the_registered_tests(results):
 
 
 def test_primary_table_says_when_nothing_is_registered(results):
+    import dataclasses
+
     from tree_es.study import primary
 
     summary, _ = _frames(results)
-    tex = tables.primary_latex(summary, primary.load_family(ROOT / "config" / "primary.yaml"))
+    shipped = primary.load_family(ROOT / "config" / "primary.yaml")  # its four tasks, none fixed
+    unfixed = tuple(dataclasses.replace(c, registered=False) for c in shipped.comparisons)
+    tex = tables.primary_latex(summary, dataclasses.replace(shipped, comparisons=unfixed))
     assert "The primary family is not yet registered" in tex and "lists 4 comparisons, none fixed" in tex
     assert r"\begin{tabular}" not in tex and r"\label{tab:primary}" in tex
 
