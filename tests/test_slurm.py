@@ -169,7 +169,9 @@ def test_workflow_slurm_matches_local(tmp_path: Path) -> None:
     assert rc == 0, _tail(log)
 
     a, b = on_slurm / "results", local / "results"
-    assert _csv_rows(a / "summary.csv", lambda c: "wall" in c) == _csv_rows(b / "summary.csv", lambda c: "wall" in c)
+    # run.json's digest signs a record that holds its wall times, so it differs like them
+    timed = lambda c: "wall" in c or c == "digest"  # noqa: E731
+    assert _csv_rows(a / "summary.csv", timed) == _csv_rows(b / "summary.csv", timed)
     folders = _run_folders(a)
     assert folders and folders == _run_folders(b)
     for folder in folders:
