@@ -23,16 +23,15 @@
 alpha: 0.05
 
 comparisons:
-  # To be registered after tuning: the lead fills in the arms, statistic and seeds.
   - name: lander
-    registered: false
+    registered: true
     env: LunarLander-v3
-    # tree: thesis_lander_tree_...
-    # baseline: thesis_lander_...
-    # statistic: mean
-    # alternative: greater
-    # reason: the hypothesis predicts the tree ahead; a tree behind is not a finding it makes
-    # seeds: 10
+    tree: study_lander_tree_linear
+    baseline: study_lander_mlp
+    statistic: mean
+    alternative: greater
+    reason: the hypothesis predicts the tree ahead on a task with discrete actions and contact, so only that direction is its finding
+    seeds: 10
   - name: walker
     registered: false
     env: BipedalWalker-v3

@@ -39,21 +39,19 @@ def _runs(experiment: str, scores, solved=None, env: str = "LunarLander-v3") -> 
 
 
 # ---- the file and its schema ----------------------------------------------------------------
-def test_the_shipped_file_lists_the_four_tasks_and_registers_pendulum_as_decided():
+def test_the_shipped_file_lists_the_four_tasks_and_registers_those_decided():
     # docs/decisions.md, "LunarLander and Pendulum: the primary arms and their seeds"
     family = primary.load_family(ROOT / "config" / "primary.yaml")
     assert family.alpha == 0.05
     assert [c.name for c in family.comparisons] == ["lander", "walker", "hardcore", "pendulum"]
-    (pendulum,) = family.registered
-    assert (pendulum.tree, pendulum.baseline, pendulum.statistic, pendulum.alternative, pendulum.seeds) == (
-        "study_pendulum_tree_perceptron",
-        "study_pendulum_linear",
-        "mean",
-        "two-sided",
-        10,
-    )
-    # with the registered seeds the test can pass Holm's first level of four
-    assert primary.min_p(pendulum, 10, 10) < 0.05 / 4
+    decided = {c.name: (c.tree, c.baseline, c.statistic, c.alternative, c.seeds) for c in family.registered}
+    assert decided == {
+        "lander": ("study_lander_tree_linear", "study_lander_mlp", "mean", "greater", 10),
+        "pendulum": ("study_pendulum_tree_perceptron", "study_pendulum_linear", "mean", "two-sided", 10),
+    }
+    # with the registered seeds each test can pass Holm's first level of four
+    for comparison in family.registered:
+        assert primary.min_p(comparison, 10, 10) < 0.05 / 4
 
 
 def test_no_file_is_an_empty_family(tmp_path):
