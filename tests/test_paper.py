@@ -373,13 +373,22 @@ def test_verdicts_come_from_the_registered_family_only(summary_csv):
     numbers = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
     assert numbers["NumPrimary"] == "1" and numbers["NumPrimaryListed"] == "2"
     assert numbers["PrimaryReading"] == (
-        r"The one pre-registered primary comparison, tested at level 0.05 (Table~\ref{tab:primary}), "
-        "supports the hypothesis."
+        r"The one pre-registered primary comparison, tested at level 0.05 (Table~\ref{tab:primary}): "
+        "on CartPole-v1 the tree scored significantly higher than its baseline."
     )
-    assert numbers["HypothesisVerdict"] == "the primary comparisons support the hypothesis on every task they test"
+    # two-sided: the continuous control's reading, whichever way the tree differs
+    assert numbers["HypothesisVerdict"] == (
+        "on CartPole-v1, the continuous control where it predicts no advantage, the tree is significantly ahead, "
+        "so on this task the trees' lead is not explained by a discontinuous task"
+    )
     flipped = _six_seeds(frame, [900.0, 950.0, 990.0] * 2)
     against = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
-    assert against["HypothesisVerdict"] == "the primary comparisons contradict the hypothesis on every task they test"
+    assert against["HypothesisVerdict"].endswith("the tree is significantly behind, as a continuous model suits a continuous task")
+    # one-sided: a task where the hypothesis predicts the tree ahead
+    directed = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family(alternative="greater"))
+    assert directed["HypothesisVerdict"] == "the tree is significantly ahead on the task where the hypothesis predicts it"
+    behind = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family(alternative="greater"))
+    assert behind["HypothesisVerdict"] == "the tree is not significantly ahead on the task where the hypothesis predicts it"
 
 
 def test_macro_names_are_letters_and_unique(numbers, tmp_path):

@@ -108,7 +108,7 @@ def test_holm_runs_over_the_registered_comparisons_only():
     assert tests["p_holm"].iloc[0] == pytest.approx(2 / 252)  # Holm over two, not over every pair
     assert tests["min_p"].tolist() == pytest.approx([1 / 252, 1 / 252])
     assert tests["min_p_holm"].tolist() == pytest.approx([2 / 252, 2 / 252])
-    assert tests["verdict"].tolist() == [Verdict.SUPPORTS, Verdict.NOT_SIGNIFICANT]
+    assert tests["verdict"].tolist() == [Verdict.AHEAD, Verdict.NOT_SIGNIFICANT]
 
 
 def test_three_seeds_cannot_reach_holm_and_the_verdict_says_so():
@@ -126,7 +126,7 @@ def test_the_count_statistic_uses_fishers_exact_test():
     assert tests["estimate_tree"].iloc[0] == 5 and tests["estimate_baseline"].iloc[0] == 0
     assert tests["p"].iloc[0] == pytest.approx(1 / 252)
     assert tests["min_p"].iloc[0] == pytest.approx(1 / 252)
-    assert tests["verdict"].iloc[0] is Verdict.SUPPORTS
+    assert tests["verdict"].iloc[0] is Verdict.AHEAD
 
 
 def test_smallest_count_p_by_hand():

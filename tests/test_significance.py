@@ -157,8 +157,8 @@ def test_five_seeds_support_contradict_and_undecided():
     table = sig.compare(summary).set_index("env")  # two-sided, Holm over 3
     assert table.loc["A", "p"] == pytest.approx(2 / 252)
     assert table.loc["A", "p_holm"] == pytest.approx(3 * 2 / 252)
-    assert table.loc["A", "verdict"] is sig.Verdict.SUPPORTS
-    assert table.loc["B", "verdict"] is sig.Verdict.CONTRADICTS
+    assert table.loc["A", "verdict"] is sig.Verdict.AHEAD
+    assert table.loc["B", "verdict"] is sig.Verdict.BEHIND
     assert table.loc["C", "verdict"] is sig.Verdict.NOT_SIGNIFICANT
     assert table.loc["C", "cliffs_delta"] == pytest.approx((10 - 15) / 25)
     assert bool(table["exact"].all()) and table["n_splits"].tolist() == [252] * 3
@@ -168,7 +168,7 @@ def test_compare_explicit_comparisons_and_bad_columns():
     summary = pd.DataFrame(_runs("A", "linear", [1, 2, 3]) + _runs("A", "mlp", [4, 5, 6]))
     table = sig.compare(summary, [("A", "mlp", "linear")], alternative="greater", statistic="u")
     assert table["statistic"].iloc[0] == "u" and table["p"].iloc[0] == pytest.approx(0.05)
-    assert table["verdict"].iloc[0] is sig.Verdict.SUPPORTS  # one comparison: 0.05 <= 0.05
+    assert table["verdict"].iloc[0] is sig.Verdict.AHEAD  # one comparison: 0.05 <= 0.05
     with pytest.raises(KeyError, match="test_mean"):
         sig.compare(summary.drop(columns="test_mean"))
 

@@ -53,12 +53,14 @@ MONTE_CARLO = 100_000
 class Verdict(StrEnum):
     """The outcome of one confirmatory test of "a scores higher than b" (`compare`).
 
+    A verdict says which way a test came out, not what it means for the hypothesis: that
+    depends on the direction the comparison predicts (tree_es.study.paper.prose.hypothesis).
     The prose has one phrase per kind (tree_es.study.paper.prose.VERDICT_PHRASES); the value
     is what the CSV and table cells show.
     """
 
-    SUPPORTS = "supports"  # significant after Holm, a ahead
-    CONTRADICTS = "contradicts"  # significant after Holm, a behind
+    AHEAD = "tree ahead"  # significant after Holm, a (the tree) ahead
+    BEHIND = "tree behind"  # significant after Holm, a (the tree) behind
     NOT_SIGNIFICANT = "not significant"  # could have been significant with these seeds, was not
     UNREACHABLE = "unreachable"  # no outcome of these seeds could be significant after Holm
     NO_DATA = "no data"  # an arm has no run
@@ -273,8 +275,8 @@ def verdict(diff: float, p_holm: float, min_p_holm: float, alternative: str, alp
         return Verdict.NO_DATA
     if p_holm <= alpha:
         if alternative == "greater" or (alternative == "two-sided" and diff > 0):
-            return Verdict.SUPPORTS
-        return Verdict.CONTRADICTS
+            return Verdict.AHEAD
+        return Verdict.BEHIND
     if min_p_holm > alpha:
         return Verdict.UNREACHABLE
     return Verdict.NOT_SIGNIFICANT
@@ -365,8 +367,8 @@ def verdict_sentence(row: pd.Series | dict, alpha: float = 0.05) -> str:
             f"{r['min_p_holm']:.3g} > {alpha:g}: these seeds cannot reach significance."
         )
     words = {
-        Verdict.SUPPORTS: f"significant at {alpha:g}: {r['a']} scores higher",
-        Verdict.CONTRADICTS: f"significant at {alpha:g}: {r['a']} scores lower",
+        Verdict.AHEAD: f"significant at {alpha:g}: {r['a']} scores higher",
+        Verdict.BEHIND: f"significant at {alpha:g}: {r['a']} scores lower",
         Verdict.NOT_SIGNIFICANT: f"not significant at {alpha:g}",
         Verdict.NO_DATA: "no runs to test",
     }

@@ -27,8 +27,8 @@ BASELINES = ("linear", "mlp")
 BASELINE_NAMES = {"linear": "the linear policy", "mlp": "the MLP"}
 
 VERDICT_PHRASES: dict[Verdict, str] = {
-    Verdict.SUPPORTS: "scored significantly higher than",
-    Verdict.CONTRADICTS: "scored significantly lower than",
+    Verdict.AHEAD: "scored significantly higher than",
+    Verdict.BEHIND: "scored significantly lower than",
     Verdict.NOT_SIGNIFICANT: "did not differ significantly from",
     Verdict.UNREACHABLE: "could not, with the runs there are, reach significance against",
     Verdict.NO_DATA: "had no runs to be tested against",
@@ -164,7 +164,8 @@ def exploratory_reading(counts: Mapping[str, Mapping[Effect, int]], checks: int)
 
 
 def primary_reading(tests: pd.DataFrame, listed: int, alpha: float) -> str:
-    """What the pre-registered primary family says: not registered yet, or its verdicts.
+    """What the pre-registered primary family found: not registered yet, or per test the
+    tree against its baseline in one phrase per verdict kind (`VERDICT_PHRASES`).
 
     `tests` is tree_es.study.primary.family_tests (registered comparisons only), `listed` the
     number of comparisons the family file lists."""
@@ -176,48 +177,62 @@ def primary_reading(tests: pd.DataFrame, listed: int, alpha: float) -> str:
             "size with its interval."
         )
     k = len(tests)
-    kinds = [Verdict(v) for v in tests["verdict"]]
-    if k == 1:
-        one = {
-            Verdict.SUPPORTS: "supports the hypothesis",
-            Verdict.CONTRADICTS: "contradicts the hypothesis",
-            Verdict.NOT_SIGNIFICANT: "is not significant",
-            Verdict.UNREACHABLE: "could not have reached significance with the runs there are",
-            Verdict.NO_DATA: "has no runs yet",
-        }[kinds[0]]
-        return f"The one pre-registered primary comparison, tested at level {alpha:g} (Table~\\ref{{tab:primary}}), {one}."
-    counts = {v: kinds.count(v) for v in Verdict}
-    said = [
-        f"{counts[Verdict.SUPPORTS]} support the hypothesis",
-        f"{counts[Verdict.CONTRADICTS]} contradict it",
-        f"{counts[Verdict.NOT_SIGNIFICANT]} are not significant",
+    found = [
+        f"on {tex_escape(str(r['env']))} the tree {VERDICT_PHRASES[Verdict(r['verdict'])]} its baseline"
+        for _, r in tests.iterrows()
     ]
-    if counts[Verdict.UNREACHABLE]:
-        said.append(f"{counts[Verdict.UNREACHABLE]} could not have reached significance with the runs there are")
-    if counts[Verdict.NO_DATA]:
-        said.append(f"{counts[Verdict.NO_DATA]} have no runs yet")
-    return (
-        f"Of the {k} pre-registered primary comparisons, tested with Holm's correction over these {k} at "
-        f"level {alpha:g} (Table~\\ref{{tab:primary}}), " + join(said) + "."
-    )
+    tested = "tested at level" if k == 1 else f"tested with Holm's correction over these {k} at level"
+    head = "The one pre-registered primary comparison" if k == 1 else f"Of the {k} pre-registered primary comparisons"
+    return f"{head}, {tested} {alpha:g} (Table~\\ref{{tab:primary}}): " + join(found) + "."
 
 
 def hypothesis(tests: pd.DataFrame) -> str:
-    """One clause on the hypothesis from the primary family's verdicts (none: not judged)."""
+    """One clause on the hypothesis from the primary family, read by the direction each
+    comparison predicts: a one-sided test (alternative greater) is a task where the hypothesis
+    predicts the tree ahead, so only a significant lead supports it; a two-sided test is the
+    continuous control, where it predicts no advantage, so a significant difference either way
+    is a finding it does not predict (a tree ahead there says the lead is not the task's
+    discontinuity). Tests without runs are left out."""
     if tests.empty:
         return "the chapter does not judge the hypothesis until its primary comparisons are registered"
-    kinds = [Verdict(v) for v in tests["verdict"]]
-    n, support, against = len(kinds), kinds.count(Verdict.SUPPORTS), kinds.count(Verdict.CONTRADICTS)
-    if support == n:
-        return "the primary comparisons support the hypothesis on every task they test"
-    if against == n:
-        return "the primary comparisons contradict the hypothesis on every task they test"
-    if support or against:
-        return (
-            f"the primary comparisons support the hypothesis on {support} of the {n} tasks they test "
-            f"and contradict it on {against}"
-        )
-    return "no primary comparison is significant: the data neither support nor contradict the hypothesis"
+    tests = tests[[Verdict(v) is not Verdict.NO_DATA for v in tests["verdict"]]]
+    if tests.empty:
+        return "the chapter does not judge the hypothesis until its primary comparisons have runs"
+    directed = tests[tests["alternative"] != "two-sided"]
+    control = tests[tests["alternative"] == "two-sided"]
+    parts = []
+    if not directed.empty:
+        ahead = [tex_escape(str(e)) for e, v in zip(directed["env"], directed["verdict"]) if Verdict(v) is Verdict.AHEAD]
+        n = len(directed)
+        if len(ahead) == n:
+            parts.append(f"the tree is significantly ahead on {'the' if n == 1 else 'all'} {_tasks(n)} where the hypothesis predicts it")
+        elif ahead:
+            parts.append(
+                f"the tree is significantly ahead on {len(ahead)} of the {n} tasks where the hypothesis predicts it "
+                f"({join(ahead)}), and not on the others"
+            )
+        else:
+            parts.append(f"the tree is not significantly ahead on {'the' if n == 1 else 'any of the'} {_tasks(n)} where the hypothesis predicts it")
+    for _, r in control.iterrows():
+        env, kind = tex_escape(str(r["env"])), Verdict(r["verdict"])
+        if kind in (Verdict.AHEAD, Verdict.BEHIND):
+            way = "ahead" if kind is Verdict.AHEAD else "behind"
+            meaning = (
+                "so on this task the trees' lead is not explained by a discontinuous task"
+                if kind is Verdict.AHEAD
+                else "as a continuous model suits a continuous task"
+            )
+            parts.append(
+                f"on {env}, the continuous control where it predicts no advantage, the tree is significantly {way}, "
+                + meaning
+            )
+        else:
+            parts.append(f"on {env}, the continuous control where it predicts no advantage, the tree is not significantly different")
+    return "; ".join(parts)
+
+
+def _tasks(n: int) -> str:
+    return "task" if n == 1 else f"{n} tasks"
 
 
 def sanity_checks_reading(names: Sequence[str]) -> str:
