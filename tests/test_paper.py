@@ -771,3 +771,14 @@ def test_the_hardcore_paragraph_prints_whenever_hardcore_ran():
         assert discussion[guard:call].strip() == rf"\ifdefined\Comparison{name}"
     assert r"\else" not in discussion[: discussion.index(r"\bibliographystyle")]
     assert r"TreesBelowBaselines#1" in text  # the paragraph states the evidence against the hypothesis
+
+
+def test_the_setup_names_the_demonstration_runs_and_only_when_some_runs_are_shipped():
+    text = prose.demo_reading("config/experiments.tsv", ["cartpole_mlp", "lander_linear"], 6)
+    assert text == (
+        r"The runs of \texttt{cartpole\_mlp} and \texttt{lander\_linear} were trained by the configuration "
+        r"that built this chapter, as a demonstration of the pipeline (\texttt{config/experiments.tsv}); "
+        "they are exploratory. Every other run was trained once for this chapter and ships with the project."
+    )
+    assert prose.demo_reading("config/study.tsv", ["a", "b"], 2) == ""  # it trained every reported row
+    assert prose.demo_reading("config/experiments.tsv", [], 6) == ""

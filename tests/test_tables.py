@@ -188,8 +188,8 @@ def test_hyperparameter_table_lists_the_config_in_force():
         name = tex_escape(e.name)
         assert any(cell in tex for cell in (f" & {name}", f"{name} & ", f"\\rotatebox{{70}}{{{name}}}"))
     assert r"\label{tab:hyperparameters}" in tex and "max\\_env\\_steps & " in tex
-    assert r"\texttt{sigma0} = 0.5" in tex  # constant over the table: in the note
-    assert r"\begin{longtable}{@{}lrrrrrrr@{}}" in tex  # a column per experiment of the widest env (7)
+    assert r"\texttt{backend} = envpool" in tex  # constant over the table: in the note
+    assert r"\begin{longtable}{@{}lrrrr@{}}" in tex  # a column per experiment of the widest env (CartPole, 4)
     sweep = load_experiments(ROOT / "config" / "sweep.tsv", check_envs=False)
     rows = [r.split(" & ")[0] for r in tables.hyperparameter_latex(sweep, "config/sweep.tsv").splitlines()]
     assert {"popsize", "sigma0", "patience"} <= set(rows)  # what varies: one row each

@@ -129,14 +129,14 @@ def test_a_new_lander_row_redraws_only_lander(tmp_path):
     assert "Nothing to be done" in (lambda r: r.stdout + r.stderr)(snakemake(work, "-n"))
 
     table = work / "config/experiments.tsv"
-    row = next(line for line in table.read_text().splitlines() if line.startswith("lander_tree_linear\t"))
+    row = next(line for line in table.read_text().splitlines() if line.startswith("lander_linear\t"))
     with open(table, "a") as f:
-        f.write("lander_copy" + row[len("lander_tree_linear") :] + "\n")
+        f.write("lander_copy" + row[len("lander_linear") :] + "\n")
     after = snakemake(work, "-n")
     out = after.stdout + after.stderr
     assert after.returncode == 0, out[-3000:]
     jobs = _jobs(out)
-    assert train_jobs(out) == {("lander_copy", s) for s in range(100, 105)}
+    assert train_jobs(out) == {("lander_copy", s) for s in range(100, 103)}
     per_env = {(rule, wildcards) for rule, wildcards in jobs if wildcards.startswith("slug=")}
     assert {w for _, w in per_env} == {"slug=LunarLander-v3"}
     assert {r for r, _ in per_env} >= {"aggregate_env", "figure_curves", "rollout", "animation", "tree_rules"}

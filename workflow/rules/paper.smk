@@ -39,6 +39,8 @@ rule numbers:
         alpha=config["stats"]["alpha"],
         seed=config["stats"]["seed"],
         sanity_checks=config["sanity_checks"],
+        demo_table=config["experiments"],
+        demo=[e.name for e in PLAN.experiments],
         code=pipeline.code("numbers"),
     script:
         "../scripts/paper_numbers.py"

@@ -14,5 +14,6 @@ with open(snakemake.log[0], "w") as log, contextlib.redirect_stdout(log), contex
         curves_csv=snakemake.input.curves,
         sanity_checks=snakemake.params.sanity_checks,
         primary_yaml=snakemake.input.primary,
+        demo=(snakemake.params.demo_table, snakemake.params.demo),
     )
     print(f"{len(numbers)} macros written to {snakemake.output[0]}")

@@ -300,12 +300,15 @@ def compute_numbers(
     curves: pd.DataFrame | None = None,
     sanity_checks: Sequence[str] = (),
     family: primary.Family | None = None,
+    demo: tuple[str, Sequence[str]] = ("", ()),
 ) -> Macros:
     """Macro name (without backslash) -> LaTeX text, for every number the chapter uses
     (`curves`: results/curves.csv, for `curve_macros`; `family`: the pre-registered primary
     family, tree_es.study.primary, none registered by default). Environments named in
     `sanity_checks` (as the chapter names them, e.g. CartPole-v1) keep their sections but are
-    left out of the exploratory counts of the discussion."""
+    left out of the exploratory counts of the discussion. `demo` is the table this config
+    trains and its experiments (the default config's demonstration); the chapter says which
+    of the runs it reports those are."""
     everything = load_summary(summary)
     frame = main_runs(everything)
     used = runs_setup(frame)  # the machines the reported runs trained on, not the one running this
@@ -338,6 +341,8 @@ def compute_numbers(
     evidence = {env: keys for env, keys in effects.items() if env not in checks}
     m.update(across_macros(frame, [env for env in discrete if env not in checks], evidence, len(checks)))
     m["SanityChecksReading"] = prose.sanity_checks_reading([texttt(env) for env in checks])
+    table, names = demo
+    m["DemoReading"] = prose.demo_reading(table, [n for n in names if n in set(frame["experiment"])], len(set(frame["experiment"])))
     m.update(growth_macros(everything))
     m.update(curve_macros(frame, curves))
     return m
@@ -360,6 +365,7 @@ def write_numbers(
     curves_csv: str | Path | None = None,
     sanity_checks: Sequence[str] = (),
     primary_yaml: str | Path | None = None,
+    demo: tuple[str, Sequence[str]] = ("", ()),
 ) -> Macros:
     """Write paper/generated/numbers.tex (one \\newcommand per number) and return the macros;
     without `curves_csv` the curves' sentences are empty, without `primary_yaml` (the primary
@@ -376,6 +382,7 @@ def write_numbers(
         curves,
         sanity_checks,
         primary.load_family(primary_yaml),
+        demo,
     )
     out = Path(out_tex)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -235,6 +235,20 @@ def _tasks(n: int) -> str:
     return "task" if n == 1 else f"{n} tasks"
 
 
+def demo_reading(table: str, trained: Sequence[str], experiments: int) -> str:
+    """The setup's sentence on the runs this config trained (`trained`, experiments of
+    `table`) among the `experiments` the chapter reports; empty when it trained all of them
+    (a config that retrains the whole study) or none."""
+    if not trained or len(trained) == experiments:
+        return ""
+    names = join([texttt(n) for n in trained])
+    return (
+        f"The runs of {names} were trained by the configuration that built this chapter, as a "
+        f"demonstration of the pipeline ({texttt(table)}); they are exploratory. "
+        "Every other run was trained once for this chapter and ships with the project."
+    )
+
+
 def sanity_checks_reading(names: Sequence[str]) -> str:
     """The discussion's sentence on the environments the config marks as sanity checks (LaTeX names)."""
     if not names:
