@@ -1,6 +1,7 @@
 # The pre-registered primary family of the thesis chapter: the only comparisons that get a
-# verdict. Holm's correction runs over the registered comparisons (registered: true) and no
-# others; every other comparison in the chapter is exploratory (effect sizes, no verdict).
+# verdict. Holm's correction runs over the comparisons listed here and no others (one not yet
+# registered counts as p = 1); every other comparison in the chapter is exploratory (effect
+# sizes, no verdict).
 # Read and checked by tree_es.study.primary.load_family (keys, allowed values, what each holds:
 # its docstring and docs/paper.md, "The primary family"). Fix a comparison before its runs
 # are scored: choose its seeds from a power analysis on tuning runs

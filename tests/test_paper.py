@@ -368,12 +368,13 @@ def _family(**kw) -> primary.Family:
 
 def test_verdicts_come_from_the_registered_family_only(summary_csv):
     frame = pd.read_csv(summary_csv)
-    # 6 vs 6: the smallest two-sided p is 2/924; one registered comparison, so Holm changes nothing
+    # 6 vs 6: the smallest two-sided p is 2/924; Holm over the two listed doubles it, still far below 0.05
     six = _six_seeds(frame, [100.0, 200.0, 150.0] * 2)
     numbers = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
     assert numbers["NumPrimary"] == "1" and numbers["NumPrimaryListed"] == "2"
     assert numbers["PrimaryReading"] == (
-        r"The one pre-registered primary comparison, tested at level 0.05 (Table~\ref{tab:primary}): "
+        r"The one pre-registered primary comparison, tested with Holm's correction over the 2 the family lists "
+        r"at level 0.05 (Table~\ref{tab:primary}): "
         "on CartPole-v1 the tree scored significantly higher than its baseline."
     )
     # two-sided: the continuous control's reading, whichever way the tree differs

@@ -85,7 +85,7 @@ def test_an_unregistered_comparison_needs_only_its_name():
 
 
 # ---- the tests of the family ----------------------------------------------------------------
-def test_holm_runs_over_the_registered_comparisons_only():
+def test_holm_runs_over_the_listed_comparisons_with_the_unregistered_at_p_1():
     family = primary.parse_family(
         {
             "comparisons": [
@@ -105,9 +105,10 @@ def test_holm_runs_over_the_registered_comparisons_only():
     assert list(tests.columns) == primary.COLUMNS
     assert tests["name"].tolist() == ["lander", "walker"]  # pendulum is not tested
     assert tests["p"].iloc[0] == pytest.approx(1 / 252)
-    assert tests["p_holm"].iloc[0] == pytest.approx(2 / 252)  # Holm over two, not over every pair
+    # Holm over the three listed (pendulum, not yet registered, as p = 1), not over every pair
+    assert tests["p_holm"].iloc[0] == pytest.approx(3 / 252)
     assert tests["min_p"].tolist() == pytest.approx([1 / 252, 1 / 252])
-    assert tests["min_p_holm"].tolist() == pytest.approx([2 / 252, 2 / 252])
+    assert tests["min_p_holm"].tolist() == pytest.approx([3 / 252, 3 / 252])
     assert tests["verdict"].tolist() == [Verdict.AHEAD, Verdict.NOT_SIGNIFICANT]
 
 

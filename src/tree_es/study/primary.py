@@ -4,12 +4,14 @@ The chapter's verdicts come from a short list of comparisons fixed before the ru
 scored, one per thesis task: the tree experiment, the baseline experiment, the statistic,
 the sidedness and why, the seeds per arm and the level. The list is data,
 ``config/primary.yaml``, read and checked once by `load_family`; Holm's correction runs over
-the registered comparisons only (`family_tests`). Every other comparison the chapter shows is
-exploratory: effect sizes and intervals, no verdict.
+every comparison the family lists and no other (`family_tests`): one listed but not yet
+registered counts as p = 1 until it is, so a verdict given early can only get stronger when
+the rest are tested, never weaker. Every other comparison the chapter shows is exploratory:
+effect sizes and intervals, no verdict.
 
 A comparison is written as::
 
-    alpha: 0.05                         # family-wise level, Holm over the registered rows
+    alpha: 0.05                         # family-wise level, Holm over the listed rows
     comparisons:
       - name: lander                    # unique, letters, digits, - and _
         registered: true                # false: listed, not yet fixed; not tested
@@ -276,16 +278,25 @@ def _one(c: Comparison, summary: pd.DataFrame, seed: int) -> dict[str, Any]:
 def family_tests(summary: pd.DataFrame, family: Family, seed: int = 0) -> pd.DataFrame:
     """The registered comparisons tested on summary.csv's runs (columns env, experiment,
     test_mean, solved): raw p, its smallest possible value with the runs there are, both
-    Holm-adjusted over the registered family, and the `Verdict`. Empty when nothing is registered."""
+    Holm-adjusted over the family's listed comparisons (one not yet registered as p = 1), and
+    the `Verdict`. Empty when nothing is registered."""
     rows = [_one(c, summary, seed) for c in family.registered]
     out = pd.DataFrame(rows, columns=[*COLUMNS[:-3], "_diff"])
-    out["p_holm"] = significance.holm(out["p"].to_numpy(float))
-    out["min_p_holm"] = significance.holm(out["min_p"].to_numpy(float))
+    out["p_holm"] = _holm_over_listed(out["p"].to_numpy(float), len(family.comparisons))
+    out["min_p_holm"] = _holm_over_listed(out["min_p"].to_numpy(float), len(family.comparisons))
     out["verdict"] = [
         significance.verdict(d, ph, mph, str(alt), family.alpha)
         for d, ph, mph, alt in zip(out["_diff"], out["p_holm"], out["min_p_holm"], out["alternative"])
     ]
     return out[COLUMNS]
+
+
+def _holm_over_listed(p: np.ndarray, listed: int) -> np.ndarray:
+    """Holm over `listed` comparisons of which these `p` are tested: the others, and a tested
+    one without runs (NaN, which stays NaN), count as p = 1."""
+    untested = np.ones(listed - p.size)
+    adjusted = significance.holm(np.r_[np.where(np.isnan(p), 1.0, p), untested])[: p.size]
+    return np.where(np.isnan(p), np.nan, adjusted)
 
 
 def seed_shortfalls(summary: pd.DataFrame, family: Family) -> list[str]:

@@ -181,7 +181,7 @@ def primary_reading(tests: pd.DataFrame, listed: int, alpha: float) -> str:
         f"on {tex_escape(str(r['env']))} the tree {VERDICT_PHRASES[Verdict(r['verdict'])]} its baseline"
         for _, r in tests.iterrows()
     ]
-    tested = "tested at level" if k == 1 else f"tested with Holm's correction over these {k} at level"
+    tested = "tested at level" if listed == 1 else f"tested with Holm's correction over the {listed} the family lists at level"
     head = "The one pre-registered primary comparison" if k == 1 else f"Of the {k} pre-registered primary comparisons"
     return f"{head}, {tested} {alpha:g} (Table~\\ref{{tab:primary}}): " + join(found) + "."
 

@@ -98,7 +98,8 @@ def primary_latex(summary: pd.DataFrame, family: primary.Family, seed: int = 0) 
     tests = primary.family_tests(summary, family, seed)
     caption = (
         "The pre-registered primary comparisons: the only tests with a verdict, Holm's correction over "
-        f"these alone at level {family.alpha:g}. Smallest $p$: what the most extreme outcome would give "
+        f"the {len(family.comparisons)} the family lists and no others at level {family.alpha:g} (one not yet "
+        "registered counts as $p = 1$). Smallest $p$: what the most extreme outcome would give "
         "with these runs per arm, raw and after the correction; a comparison whose corrected smallest "
         "$p$ exceeds the level could not be significant whatever the scores."
     )
