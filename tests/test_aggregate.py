@@ -43,6 +43,7 @@ def write_fake_run(
     validated: tuple[bool, ...] | None = None,
     val_steps: int = 40,
     generation_solved: int | None = None,
+    outcomes: dict | None = None,
     **config_kw,
 ) -> dict:
     """A run folder as tree_es.search.train writes it, with the given numbers; returns run.json.
@@ -123,6 +124,7 @@ def write_fake_run(
         "restarts": 0,
         "nonfinite": 0,
         "stop_reason": "max_env_steps",
+        **({"test_outcomes": outcomes} if outcomes is not None else {}),
     }
     files = {"log.csv": csv_text(LOG_COLUMNS, rows), "tree.json": tree_text, "eval.csv": eval_text}
     return write_run_folder(folder, files, record)
@@ -158,6 +160,16 @@ def test_summary_has_one_row_per_run_with_exact_results(two_runs):
     assert first["n_nodes"] == 3 and first["n_nodes_pruned"] == 1 and first["n_weights"] > 0
     assert first["solve_threshold"] == 475.0 and first["growths"] == 1
     assert first["hidden"] == "16" and first["path"] == str(root / "a" / "seed0")
+
+
+def test_a_walkers_test_outcomes_become_one_column_each(tmp_path):
+    write_fake_run(tmp_path / "w" / "seed0", outcomes={"fall": 3, "finish": 90, "walk": 5, "stand": 2})
+    write_fake_run(tmp_path / "w" / "seed1")  # an env whose episodes are not watched
+    summary, _, _ = aggregate(_expected(tmp_path, ("w", 0), ("w", 1)))
+    first, second = summary.iloc[0], summary.iloc[1]
+    assert [first[f"test_{k}"] for k in ("fall", "finish", "walk", "stand")] == [3, 90, 5, 2]
+    assert all(math.isnan(second[f"test_{k}"]) for k in ("fall", "finish", "walk", "stand"))
+    assert "test_outcomes" not in summary.columns
 
 
 def test_curves_hold_every_generation_with_run_columns(two_runs):

@@ -130,6 +130,23 @@ def test_the_count_statistic_uses_fishers_exact_test():
     assert tests["verdict"].iloc[0] is Verdict.AHEAD
 
 
+def test_a_run_walks_as_pre_registered():
+    # docs/decisions.md, "The count fallback": test mean above 0 and at least half of the test
+    # episodes finishing or walking past a tenth of the course
+    runs = pd.DataFrame(
+        [
+            {"test_mean": 250.0, "test_fall": 10, "test_finish": 90, "test_walk": 0, "test_stand": 0},
+            {"test_mean": 20.0, "test_fall": 50, "test_finish": 0, "test_walk": 50, "test_stand": 0},  # half
+            {"test_mean": 20.0, "test_fall": 51, "test_finish": 0, "test_walk": 49, "test_stand": 0},
+            {"test_mean": -5.0, "test_fall": 0, "test_finish": 0, "test_walk": 100, "test_stand": 0},  # slow
+            {"test_mean": -20.0, "test_fall": 0, "test_finish": 0, "test_walk": 0, "test_stand": 100},
+        ]
+    )
+    assert primary.successes(runs, "walks").tolist() == [True, True, False, False, False]
+    with pytest.raises(KeyError, match="test_finish"):
+        primary.successes(runs.drop(columns="test_finish"), "walks")
+
+
 def test_smallest_count_p_by_hand():
     assert primary.min_count_p(3, 3, "greater") == pytest.approx(1 / 20)
     assert primary.min_count_p(5, 5, "two-sided") == pytest.approx(2 / 252)

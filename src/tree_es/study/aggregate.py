@@ -74,6 +74,7 @@ RESULT_COLUMNS = [
 """run.json results in the order summary.csv shows them (the two train_val columns derived,
 `with_validation_steps`); other scalar keys follow."""
 SKIP_KEYS = {"config", "versions", "seed", "label"}
+OUTCOMES = ("fall", "finish", "walk", "stand")  # run.json's test_outcomes (tree_es.finish.walker_outcomes)
 MISSING_COLUMNS = ["experiment", "seed", "slug", "label", "path", "reason", "role"]
 MAIN_ROLE, GROWTH_ROLE = "model", "growth"
 
@@ -143,6 +144,10 @@ def _summary_row(
         row[key] = _cell(results.pop(key, None))
     for key, value in results.items():
         row[key] = _cell(value)
+    outcomes = record.get("test_outcomes")
+    if isinstance(outcomes, dict):  # a walker's test episodes: test_fall, test_finish, test_walk, test_stand
+        for kind in OUTCOMES:
+            row[f"test_{kind}"] = _cell(outcomes.get(kind))
     row["path"] = folder.as_posix()
     return with_validation_steps(row, log, config, record)
 

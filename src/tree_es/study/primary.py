@@ -48,7 +48,7 @@ from .significance import ALTERNATIVES
 STATISTICS = {
     "mean": "the difference of mean test returns per run (exact permutation test)",
     "solved": "the number of runs whose test mean reached the solve threshold (exact test on counts)",
-    "walks": "the number of runs that walk: most of their watched test episodes walk the course (exact test on counts)",
+    "walks": "the number of runs that walk: a test mean above 0 with at least half of the watched test episodes finishing or walking past a tenth of the course (exact test on counts)",
 }
 """Statistic name -> what it measures, as the chapter states it."""
 
@@ -214,13 +214,19 @@ def _arm(summary: pd.DataFrame, env: str, experiment: str) -> pd.DataFrame:
 
 
 def successes(runs: pd.DataFrame, statistic: str) -> np.ndarray:
-    """Per run, whether it counts for a count statistic (solved; walks: most watched test episodes walk)."""
+    """Per run, whether it counts for a count statistic: solved; or walks, as pre-registered
+    (docs/decisions.md, "The count fallback"): a test mean above 0 with at least half of the
+    watched test episodes finishing the course or walking past a tenth of it (summary columns
+    test_finish and test_walk of `aggregate.OUTCOMES`)."""
     if statistic == "solved":
         return runs["solved"].map(lambda x: str(x).strip().lower() in ("true", "1", "1.0", "yes")).to_numpy(bool)
-    if "walk" not in runs.columns or "test_episodes" not in runs.columns:
-        raise KeyError("statistic walks needs the summary columns walk and test_episodes (watched test episodes)")
-    walk = pd.to_numeric(runs["walk"], errors="coerce")
-    return (walk > pd.to_numeric(runs["test_episodes"], errors="coerce") / 2).to_numpy(bool)
+    columns = [f"test_{kind}" for kind in ("fall", "finish", "walk", "stand")]
+    if not set(columns) <= set(runs.columns):
+        raise KeyError(f"statistic walks needs the summary columns {', '.join(columns)} (watched test episodes)")
+    counts = {c: pd.to_numeric(runs[c], errors="coerce") for c in columns}
+    episodes = sum(counts.values())
+    moving = counts["test_finish"] + counts["test_walk"]
+    return ((pd.to_numeric(runs["test_mean"], errors="coerce") > 0) & (2 * moving >= episodes)).to_numpy(bool)
 
 
 def count_p(k_a: int, n_a: int, k_b: int, n_b: int, alternative: str, test: str = "fisher") -> float:
