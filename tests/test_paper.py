@@ -384,12 +384,19 @@ def test_verdicts_come_from_the_registered_family_only(summary_csv):
     )
     flipped = _six_seeds(frame, [900.0, 950.0, 990.0] * 2)
     against = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
-    assert against["HypothesisVerdict"].endswith("the tree is significantly behind, as a continuous model suits a continuous task")
+    assert against["HypothesisVerdict"].endswith(
+        "the tree is significantly behind, as a continuous model suits a continuous task"
+    )
     # one-sided: a task where the hypothesis predicts the tree ahead
     directed = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family(alternative="greater"))
-    assert directed["HypothesisVerdict"] == "the tree is significantly ahead on the task where the hypothesis predicts it"
+    assert (
+        directed["HypothesisVerdict"] == "the tree is significantly ahead on the task where the hypothesis predicts it"
+    )
     behind = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family(alternative="greater"))
-    assert behind["HypothesisVerdict"] == "the tree is not significantly ahead on the task where the hypothesis predicts it"
+    assert (
+        behind["HypothesisVerdict"]
+        == "the tree is not significantly ahead on the task where the hypothesis predicts it"
+    )
 
 
 def test_macro_names_are_letters_and_unique(numbers, tmp_path):
@@ -783,3 +790,47 @@ def test_the_setup_names_the_demonstration_runs_and_only_when_some_runs_are_ship
     )
     assert prose.demo_reading("config/study.tsv", ["a", "b"], 2) == ""  # it trained every reported row
     assert prose.demo_reading("config/experiments.tsv", [], 6) == ""
+
+
+def test_a_walkers_section_counts_what_its_test_episodes_did():
+    runs = pd.DataFrame(
+        [
+            {
+                "label": "tree/linear",
+                "test_mean": 250.0,
+                "test_fall": 10,
+                "test_finish": 90,
+                "test_walk": 0,
+                "test_stand": 0,
+                "incumbent_generation": 300,
+            },
+            {
+                "label": "tree/linear",
+                "test_mean": -20.0,
+                "test_fall": 0,
+                "test_finish": 0,
+                "test_walk": 0,
+                "test_stand": 100,
+                "incumbent_generation": 1,
+            },
+            {
+                "label": "linear",
+                "test_mean": 20.0,
+                "test_fall": 40,
+                "test_finish": 0,
+                "test_walk": 60,
+                "test_stand": 0,
+                "incumbent_generation": 80,
+            },
+        ]
+    )
+    assert prose.outcomes_sentence(runs) == (
+        "Over the test episodes of each model's runs, a run walking when its test mean is above 0 and at least "
+        r"half of its episodes finish or walk past a tenth of the course: \textsf{tree/linear} finished 90, "
+        "walked 0, stood 100 and fell 10 of 200 (1 of 2 runs walk; 1 kept generation 1's model); "
+        r"\textsf{linear} finished 0, walked 60, stood 0 and fell 40 of 100 (1 of 1 runs walk)."
+    )
+    assert prose.outcomes_sentence(runs.drop(columns="test_walk")) == ""  # not a watched env
+    assert prose.has_outcomes(runs) and not prose.has_outcomes(
+        runs.assign(test_fall=None, test_finish=None, test_walk=None, test_stand=None)
+    )

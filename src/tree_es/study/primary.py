@@ -43,6 +43,7 @@ import pandas as pd
 import yaml
 
 from . import significance
+from .aggregate import OUTCOMES
 from .significance import ALTERNATIVES
 
 STATISTICS = {
@@ -220,7 +221,7 @@ def successes(runs: pd.DataFrame, statistic: str) -> np.ndarray:
     test_finish and test_walk of `aggregate.OUTCOMES`)."""
     if statistic == "solved":
         return runs["solved"].map(lambda x: str(x).strip().lower() in ("true", "1", "1.0", "yes")).to_numpy(bool)
-    columns = [f"test_{kind}" for kind in ("fall", "finish", "walk", "stand")]
+    columns = [f"test_{kind}" for kind in OUTCOMES]
     if not set(columns) <= set(runs.columns):
         raise KeyError(f"statistic walks needs the summary columns {', '.join(columns)} (watched test episodes)")
     counts = {c: pd.to_numeric(runs[c], errors="coerce") for c in columns}

@@ -178,6 +178,7 @@ def env_macros(e: str, group: pd.DataFrame, facts: EnvFacts) -> Macros:
         f"NumActions{e}": str(facts.n_act) if facts.n_act is not None else MISSING,
         f"PerceptronSameAsLinear{e}": str(same),
         f"PerceptronLinearPairs{e}": str(both),
+        f"Outcomes{e}": prose.outcomes_sentence(group),
     }
 
 

@@ -18,7 +18,8 @@ import pandas as pd
 
 from ...config import TrainConfig
 from .. import budget
-from ..aggregate import TREE_PREFIX
+from ..aggregate import OUTCOMES, TREE_PREFIX
+from ..primary import successes
 from ..significance import Verdict
 from ..latex import MISSING, fmt_int, fmt_seeds, fmt_steps, isnan, join, label_macro, tex_escape, textsf, texttt
 from .data import as_bool, column, labels_in_order, median, single_leaf
@@ -405,5 +406,44 @@ def env_sentences(e: str, group: pd.DataFrame, discrete: bool) -> list[str]:
             r"weights pick the same action; \textsf{tree/perceptron} and \textsf{tree/linear} "
             rf"ended identical in \PerceptronSameAsLinear{e} of \PerceptronLinearPairs{e} seeds."
         )
+    if has_outcomes(group):
+        out.append(rf"\Outcomes{e}")
     out.append(rf"\CurvesAtEnd{e}")
     return out
+
+
+OUTCOME_COLUMNS = tuple(f"test_{kind}" for kind in OUTCOMES)
+
+
+def has_outcomes(group: pd.DataFrame) -> bool:
+    """Whether some run of the env records what its test episodes did (walkers)."""
+    return set(OUTCOME_COLUMNS) <= set(group.columns) and group[list(OUTCOME_COLUMNS)].notna().any(axis=None)
+
+
+def outcomes_sentence(group: pd.DataFrame) -> str:
+    """What the test episodes of each model did on a walker, summed over its runs: how many
+    finished the course, walked past a tenth of it to the time limit, stood or fell, how many
+    runs walk by the pre-registered rule (tree_es.study.primary.successes), and how many runs
+    ended on generation 1's incumbent. Empty for envs whose episodes are not watched."""
+    if not has_outcomes(group):
+        return ""
+    parts = []
+    for label in labels_in_order(group["label"]):
+        g = group[group["label"] == label]
+        g = g[g[list(OUTCOME_COLUMNS)].notna().all(axis=1)]
+        if g.empty:
+            continue
+        n = {c.removeprefix("test_"): int(pd.to_numeric(g[c]).sum()) for c in OUTCOME_COLUMNS}
+        walks = int(successes(g, "walks").sum())
+        first = int((pd.to_numeric(column(g, "incumbent_generation"), errors="coerce") == 1).sum())
+        kept = f"; {first} kept generation 1's model" if first else ""
+        parts.append(
+            f"{textsf(label)} finished {n['finish']}, walked {n['walk']}, stood {n['stand']} and fell "
+            f"{n['fall']} of {sum(n.values())} ({walks} of {len(g)} runs walk{kept})"
+        )
+    if not parts:
+        return ""
+    return (
+        "Over the test episodes of each model's runs, a run walking when its test mean is above 0 and at "
+        "least half of its episodes finish or walk past a tenth of the course: " + "; ".join(parts) + "."
+    )
