@@ -3,7 +3,6 @@ walker screen, second part"): highest test mean; within 20 points fewer mechanis
 arm's own step size, then the higher score."""
 
 import math
-import sys
 from pathlib import Path
 
 import pytest
