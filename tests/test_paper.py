@@ -385,7 +385,7 @@ def test_verdicts_come_from_the_registered_family_only(summary_csv):
     flipped = _six_seeds(frame, [900.0, 950.0, 990.0] * 2)
     against = macros.compute_numbers(flipped, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family())
     assert against["HypothesisVerdict"].endswith(
-        "the tree is significantly behind, as a continuous model suits a continuous task"
+        "the tree is significantly behind, which fits the hypothesis's account that a continuous model suits a continuous task"
     )
     # one-sided: a task where the hypothesis predicts the tree ahead
     directed = macros.compute_numbers(six, HARDWARE, SOFTWARE, FACTS, reps=50, family=_family(alternative="greater"))
@@ -825,10 +825,10 @@ def test_a_walkers_section_counts_what_its_test_episodes_did():
         ]
     )
     assert prose.outcomes_sentence(runs) == (
-        "Over the test episodes of each model's runs, a run walking when its test mean is above 0 and at least "
-        r"half of its episodes finish or walk past a tenth of the course: \textsf{tree/linear} finished 90, "
+        r"Summed over each model's runs, the test episodes went as follows: \textsf{tree/linear} finished 90, "
         "walked 0, stood 100 and fell 10 of 200 (1 of 2 runs walk; 1 kept generation 1's model); "
-        r"\textsf{linear} finished 0, walked 60, stood 0 and fell 40 of 100 (1 of 1 runs walk)."
+        r"\textsf{linear} finished 0, walked 60, stood 0 and fell 40 of 100 (1 of 1 runs walk). A run walks "
+        "when its test mean is above 0 and at least half of its episodes finish or walk past a tenth of the course."
     )
     assert prose.outcomes_sentence(runs.drop(columns="test_walk")) == ""  # not a watched env
     assert prose.has_outcomes(runs) and not prose.has_outcomes(

@@ -85,6 +85,7 @@ READINGS = {
 """How an env's effects lie against the hypothesis (a tree beats the continuous baselines);
 a direction, not a verdict."""
 
+
 def comparison(e: str, tree: str | None, effects: Mapping[str, Effect], m: Mapping[str, str]) -> tuple[str, str]:
     """How the best tree's runs lie against each baseline that ran, in words: (effects, IQM scores).
 
@@ -182,7 +183,11 @@ def primary_reading(tests: pd.DataFrame, listed: int, alpha: float) -> str:
         f"on {tex_escape(str(r['env']))} the tree {VERDICT_PHRASES[Verdict(r['verdict'])]} its baseline"
         for _, r in tests.iterrows()
     ]
-    tested = "tested at level" if listed == 1 else f"tested with Holm's correction over the {listed} the family lists at level"
+    tested = (
+        "tested at level"
+        if listed == 1
+        else f"tested with Holm's correction over the {listed} the family lists at level"
+    )
     head = "The one pre-registered primary comparison" if k == 1 else f"Of the {k} pre-registered primary comparisons"
     return f"{head}, {tested} {alpha:g} (Table~\\ref{{tab:primary}}): " + join(found) + "."
 
@@ -203,17 +208,23 @@ def hypothesis(tests: pd.DataFrame) -> str:
     control = tests[tests["alternative"] == "two-sided"]
     parts = []
     if not directed.empty:
-        ahead = [tex_escape(str(e)) for e, v in zip(directed["env"], directed["verdict"]) if Verdict(v) is Verdict.AHEAD]
+        ahead = [
+            tex_escape(str(e)) for e, v in zip(directed["env"], directed["verdict"]) if Verdict(v) is Verdict.AHEAD
+        ]
         n = len(directed)
         if len(ahead) == n:
-            parts.append(f"the tree is significantly ahead on {'the' if n == 1 else 'all'} {_tasks(n)} where the hypothesis predicts it")
+            parts.append(
+                f"the tree is significantly ahead on {'the' if n == 1 else 'all'} {_tasks(n)} where the hypothesis predicts it"
+            )
         elif ahead:
             parts.append(
                 f"the tree is significantly ahead on {len(ahead)} of the {n} tasks where the hypothesis predicts it "
                 f"({join(ahead)}), and not on the others"
             )
         else:
-            parts.append(f"the tree is not significantly ahead on {'the' if n == 1 else 'any of the'} {_tasks(n)} where the hypothesis predicts it")
+            parts.append(
+                f"the tree is not significantly ahead on {'the' if n == 1 else 'any of the'} {_tasks(n)} where the hypothesis predicts it"
+            )
     for _, r in control.iterrows():
         env, kind = tex_escape(str(r["env"])), Verdict(r["verdict"])
         if kind in (Verdict.AHEAD, Verdict.BEHIND):
@@ -221,14 +232,16 @@ def hypothesis(tests: pd.DataFrame) -> str:
             meaning = (
                 "so on this task the trees' lead is not explained by a discontinuous task"
                 if kind is Verdict.AHEAD
-                else "as a continuous model suits a continuous task"
+                else "which fits the hypothesis's account that a continuous model suits a continuous task"
             )
             parts.append(
                 f"on {env}, the continuous control where it predicts no advantage, the tree is significantly {way}, "
                 + meaning
             )
         else:
-            parts.append(f"on {env}, the continuous control where it predicts no advantage, the tree is not significantly different")
+            parts.append(
+                f"on {env}, the continuous control where it predicts no advantage, the tree is not significantly different"
+            )
     return "; ".join(parts)
 
 
@@ -444,6 +457,7 @@ def outcomes_sentence(group: pd.DataFrame) -> str:
     if not parts:
         return ""
     return (
-        "Over the test episodes of each model's runs, a run walking when its test mean is above 0 and at "
-        "least half of its episodes finish or walk past a tenth of the course: " + "; ".join(parts) + "."
+        "Summed over each model's runs, the test episodes went as follows: " + "; ".join(parts) + ". A run "
+        "walks when its test mean is above 0 and at least half of its episodes finish or walk past a tenth "
+        "of the course."
     )
