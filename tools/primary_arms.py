@@ -10,7 +10,11 @@ interquartile mean; the tree arm is the tree variant with the highest IQM, the b
 the best of the others (within `--tie` points: sigma0 0.5 first, then the simpler model);
 then the power of the exact permutation test at `--level` for n = 10, 12, ..., 30 seeds per
 arm, with the two arms' test means as pilot samples, and the seed count the rules give.
-Prints markdown; reads run folders only (never trains).
+For the envs named by `--count-fallback` (the walkers; docs/decisions.md, "The count
+fallback"), where the mean test would need more than 20 seeds per arm, the statistic becomes
+the number of runs that walk (tree_es.study.primary.successes) with Fisher's exact test, and
+its seed count the smallest n whose exact power at the pilots' walking shares is at least
+`--power`. Prints markdown; reads run folders only (never trains).
 """
 
 from __future__ import annotations
@@ -19,11 +23,16 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from tree_es.experiments import Experiment, load_experiments
 from tree_es.records import read_run_record
-from tree_es.study.power import permutation_power
+from tree_es.study.aggregate import OUTCOMES
+from tree_es.study.power import count_power, permutation_power
+from tree_es.study.primary import successes
 from tree_es.study.stats import iqm
+
+FALLBACK_ABOVE = 20  # seeds per arm the mean test may need before a walker falls back to counts
 
 SIMPLER = {"linear": 0, "perceptron": 1, "constant": 2}  # leaf order for ties: the thesis's simplest first
 
@@ -36,6 +45,29 @@ def run_test_means(e: Experiment, root: Path) -> list[float]:
         if record is not None:
             out.append(float(record["test_mean"]))
     return out
+
+
+def run_walks(e: Experiment, root: Path) -> list[bool]:
+    """Whether each finished run of the experiment walks, by the pre-registered rule."""
+    rows = []
+    for name, seed in e.runs():
+        record = read_run_record(root / name / f"seed{seed}")
+        if record is not None:
+            outcomes = record.get("test_outcomes") or {}
+            rows.append({"test_mean": record["test_mean"], **{f"test_{k}": outcomes.get(k) for k in OUTCOMES}})
+    return successes(pd.DataFrame(rows), "walks").tolist() if rows else []
+
+
+def count_seeds(share_a: float, share_b: float, alternative: str, level: float, target: float) -> tuple[int, list]:
+    """The smallest n in 10..30 (step 2) whose exact count-test power at these success shares
+    is at least `target` (30 if none), and each n's power."""
+    powers = []
+    for n in range(10, 31, 2):
+        power = count_power(share_a, share_b, n, n, level, alternative).power
+        powers.append((n, power))
+        if power >= target:
+            return n, powers
+    return 30, powers
 
 
 def pick(variants: list[tuple[Experiment, list[float]]], tie: float) -> tuple[Experiment, list[float]]:
@@ -69,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--level", type=float, default=0.0125, help="the test's level (Holm's first step of 4)")
     p.add_argument("--power", type=float, default=0.8)
     p.add_argument("--tie", type=float, default=1.0, help="points within which the tie rules decide")
+    p.add_argument("--count-fallback", nargs="*", default=[], help="envs whose statistic may fall back to counts")
     args = p.parse_args(argv)
     sides = dict(item.split("=", 1) for item in args.alternative)
     by_env: dict[str, list[tuple[Experiment, list[float]]]] = {}
@@ -96,6 +129,17 @@ def main(argv: list[str] | None = None) -> int:
             + ", ".join(f"n={k}: {v:.3f}" for k, v in powers)
             + f". Seeds per arm: {n}."
         )
+        if env in args.count_fallback and n > FALLBACK_ABOVE:
+            walks_a, walks_b = run_walks(tree[0], args.runs), run_walks(base[0], args.runs)
+            share_a, share_b = float(np.mean(walks_a)), float(np.mean(walks_b))
+            n, powers = count_seeds(share_a, share_b, sides[env], args.level, args.power)
+            print(
+                f"\nMore than {FALLBACK_ABOVE} seeds: the statistic falls back to runs that walk "
+                f"(tree {sum(walks_a)}/{len(walks_a)}, baseline {sum(walks_b)}/{len(walks_b)}). Power of the "
+                f"{sides[env]} Fisher test at level {args.level:g}: "
+                + ", ".join(f"n={k}: {v:.3f}" for k, v in powers)
+                + f". Seeds per arm: {n}."
+            )
     return 0
 
 
