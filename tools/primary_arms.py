@@ -14,7 +14,10 @@ For the envs named by `--count-fallback` (the walkers; docs/decisions.md, "The c
 fallback"), where the mean test would need more than 20 seeds per arm, the statistic becomes
 the number of runs that walk (tree_es.study.primary.successes) with Fisher's exact test, and
 its seed count the smallest n whose exact power at the pilots' walking shares is at least
-`--power`. Prints markdown; reads run folders only (never trains).
+`--power`. With `--budget-at STEPS` it also prints, per variant, the interquartile mean over
+its runs of the incumbent's validation score at the end and at the last generation at or
+below STEPS training steps (log.csv), which decides the walkers' budget (docs/decisions.md,
+"stage 2 resized"). Prints markdown; reads run folders only (never trains).
 """
 
 from __future__ import annotations
@@ -56,6 +59,21 @@ def run_walks(e: Experiment, root: Path) -> list[bool]:
             outcomes = record.get("test_outcomes") or {}
             rows.append({"test_mean": record["test_mean"], **{f"test_{k}": outcomes.get(k) for k in OUTCOMES}})
     return successes(pd.DataFrame(rows), "walks").tolist() if rows else []
+
+
+def incumbent_at(e: Experiment, root: Path, steps: int) -> tuple[list[float], list[float]]:
+    """Per finished run: the incumbent's validation score at the last generation at or below
+    `steps` training steps, and at the end (log.csv's incumbent_val)."""
+    at, end = [], []
+    for name, seed in e.runs():
+        folder = root / name / f"seed{seed}"
+        if read_run_record(folder) is None:
+            continue
+        log = pd.read_csv(folder / "log.csv")
+        before = log[log["env_steps"] <= steps]
+        at.append(float(before["incumbent_val"].iloc[-1]) if len(before) else float("nan"))
+        end.append(float(log["incumbent_val"].iloc[-1]))
+    return at, end
 
 
 def count_seeds(share_a: float, share_b: float, alternative: str, level: float, target: float) -> tuple[int, list]:
@@ -102,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--power", type=float, default=0.8)
     p.add_argument("--tie", type=float, default=1.0, help="points within which the tie rules decide")
     p.add_argument("--count-fallback", nargs="*", default=[], help="envs whose statistic may fall back to counts")
+    p.add_argument("--budget-at", type=int, help="also compare the incumbents at this many steps with the end")
     args = p.parse_args(argv)
     sides = dict(item.split("=", 1) for item in args.alternative)
     by_env: dict[str, list[tuple[Experiment, list[float]]]] = {}
@@ -114,6 +133,14 @@ def main(argv: list[str] | None = None) -> int:
         for e, x in variants:
             means = ", ".join(f"{v:.1f}" for v in x)
             print(f"| `{e.name}` | {e.label} | {e.config.sigma0:g} | {means} | {iqm(x):.1f} |")
+        if args.budget_at:
+            print(
+                f"\n| variant | incumbent IQM at {args.budget_at:,} steps | at the end | gain |\n| --- | ---: | ---: | ---: |"
+            )
+            for e, _ in variants:
+                at, end = incumbent_at(e, args.runs, args.budget_at)
+                if at:
+                    print(f"| `{e.name}` | {iqm(at):.1f} | {iqm(end):.1f} | {iqm(end) - iqm(at):+.1f} |")
         done = [(e, x) for e, x in variants if len(x) == e.seeds]
         if len(done) < len(variants):
             print(f"\n{len(variants) - len(done)} variant(s) not finished: no pick yet.")
