@@ -141,7 +141,7 @@ def test_a_new_lander_row_redraws_only_lander(tmp_path):
     assert {w for _, w in per_env} == {"slug=LunarLander-v3"}
     assert {r for r, _ in per_env} >= {"aggregate_env", "figure_curves", "rollout", "animation", "tree_rules"}
     assert {r for r, w in jobs if not w} <= ACROSS_ENVS
-    assert sum(job_counts(out).values()) == len(jobs) == 35, sorted(job_counts(out).items())
+    assert sum(job_counts(out).values()) == len(jobs) == 33, sorted(job_counts(out).items())
 
 
 def test_the_switch_table_is_one_of_the_chapters_tables(tmp_path):
