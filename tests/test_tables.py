@@ -181,6 +181,22 @@ def test_written_table_cells_equal_the_summary(results, tmp_path):
         assert cells[4] == f"{trim_mean(runs['test_mean'], 0.25):.1f}"
 
 
+def test_an_env_with_many_experiments_continues_in_a_second_block():
+    walker = [
+        e
+        for path in ("walker.tsv", "growth_walker.tsv")
+        for e in load_experiments(ROOT / "config" / path, check_envs=False)
+        if e.config.env_kwargs == {}
+    ]
+    assert len(walker) == 8  # five models and three growth variants on the normal terrain
+    tex = tables.hyperparameter_latex(walker, "config/walker.tsv, config/growth_walker.tsv")
+    assert r"\begin{longtable}{@{}lrrrrr@{}}" in tex
+    assert tex.count(r"\texttt{BipedalWalker-v3} (continued)") == 1
+    assert r"(\texttt{config/walker.tsv}, \texttt{config/growth\_walker.tsv})" in tex
+    for e in walker:
+        assert tex.count(rf"\rotatebox{{70}}{{{tex_escape(e.name)}}}") == 1
+
+
 def test_hyperparameter_table_lists_the_config_in_force():
     experiments = load_experiments(ROOT / "config" / "experiments.tsv", check_envs=False)
     tex = tables.hyperparameter_latex(experiments, "config/experiments.tsv")

@@ -16,6 +16,10 @@ from ...experiments import Experiment, env_display
 from ...spec import Spec
 from ..latex import cell_steps, tex_escape, texttt
 
+MAX_COLUMNS = 5
+"""Experiments per block of the table: an env with more continues in a second block, so the
+table fits the text width at the footnote size (eight columns ran 99 pt into the margin)."""
+
 
 def _hyper_value(spec: Spec, value: Any) -> str:
     key = spec.name
@@ -68,7 +72,7 @@ def hyperparameter_latex(experiments: Sequence[Experiment], source: str) -> str:
     used = {c: set(frame[c]) - {"--"} for c in columns}
     varying = [c for c in columns if len(used[c]) > 1]
     constant = [c for c in columns if len(used[c]) == 1]
-    width = max([len(g) for _, g in frame.groupby("env", sort=False)] or [1])
+    width = min(max([len(g) for _, g in frame.groupby("env", sort=False)] or [1]), MAX_COLUMNS)
     align = "@{}l" + "r" * width + "@{}"
     files = ", ".join(texttt(name.strip()) for name in source.split(","))  # a line may break between them
     head = [
@@ -85,11 +89,16 @@ def hyperparameter_latex(experiments: Sequence[Experiment], source: str) -> str:
         r"\endlastfoot",
     ]
     lines = list(head)
-    for i, (env, g) in enumerate(frame.groupby("env", sort=False)):
+    blocks = [
+        (texttt(env) + (" (continued)" if start else ""), g.iloc[start : start + MAX_COLUMNS])
+        for env, g in frame.groupby("env", sort=False)
+        for start in range(0, len(g), MAX_COLUMNS)
+    ]
+    for i, (title, g) in enumerate(blocks):
         pad = [""] * (width - len(g))
         if i:
             lines.append(r"\midrule")
-        lines.append(rf"\multicolumn{{{width + 1}}}{{@{{}}l}}{{{texttt(env)}}} \\*")
+        lines.append(rf"\multicolumn{{{width + 1}}}{{@{{}}l}}{{{title}}} \\*")
         # experiment names stand rotated, so a column is as wide as its values, not its name
         names = [rf"\rotatebox{{70}}{{{tex_escape(x)}}}" for x in g["experiment"]]
         lines.append(" & ".join(["Experiment", *names, *pad]) + r" \\*")
